@@ -1,0 +1,166 @@
+//! `sift bench`: benchmarks that write their figures as one JSON line (never timed tests).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use sift::dataset::{RowSource, Tiled};
+use sift::formats::{self, Overwrite, ReadOptions, WriteOptions};
+
+/// The benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Tile a dataset's episodes to N transitions and write it with Sift's v1 writer.
+    Tile(TileArgs),
+    /// Load every array of a dataset in full (default clip) and report throughput and peak RSS.
+    Load(LoadArgs),
+}
+
+/// Arguments of `sift bench tile`.
+#[derive(Debug, Args)]
+pub struct TileArgs {
+    /// The dataset whose episodes are repeated.
+    src: PathBuf,
+    /// At least this many transitions (whole episodes): push 2800000, lift 3600000.
+    #[arg(long)]
+    transitions: usize,
+    /// Target `.zarr`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace the target if it exists.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Arguments of `sift bench load`.
+#[derive(Debug, Args)]
+pub struct LoadArgs {
+    /// The dataset.
+    dataset: PathBuf,
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub fn progress_bar(message: &'static str) -> ProgressBar {
+    let bar = ProgressBar::new(0);
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} chunks ({elapsed})")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_message(message);
+    bar
+}
+
+fn peak_rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+#[derive(Serialize)]
+struct TileReport {
+    seconds: f64,
+    n_transitions: usize,
+    n_episodes: usize,
+    raw_bytes: usize,
+    gb_per_s: f64,
+    out_bytes: u64,
+}
+
+#[derive(Serialize)]
+struct LoadReport {
+    seconds: f64,
+    bytes: usize,
+    gb_per_s: f64,
+    obs_bytes: usize,
+    obs_gb_per_s: f64,
+    peak_rss_bytes: Option<u64>,
+    in_memory_bytes: usize,
+    rss_ratio: Option<f64>,
+    n_transitions: usize,
+    obs_dim: usize,
+    threads: usize,
+}
+
+fn dir_size(path: &std::path::Path) -> u64 {
+    std::fs::read_dir(path)
+        .map(|entries| {
+            entries
+                .flatten()
+                .filter_map(|e| e.metadata().ok())
+                .map(|m| m.len())
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+/// Runs a benchmark.
+pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
+    match cmd {
+        BenchCommand::Tile(args) => {
+            let src = formats::read(&args.src, &ReadOptions::default())?;
+            let tiled = Tiled::to_transitions(&src, args.transitions);
+            let overwrite = if args.force {
+                Overwrite::Replace
+            } else {
+                Overwrite::Refuse
+            };
+            let bar = progress_bar("tiling");
+            let t0 = Instant::now();
+            formats::write_v1(
+                &tiled,
+                &args.out,
+                &WriteOptions::default(),
+                overwrite,
+                &|done, total| {
+                    bar.set_length(total as u64);
+                    bar.set_position(done as u64);
+                    Ok(())
+                },
+            )
+            .with_context(|| format!("tiling {} to {}", args.src.display(), args.out.display()))?;
+            bar.finish_and_clear();
+            let seconds = t0.elapsed().as_secs_f64();
+            let n = tiled.n_rows();
+            let raw_bytes = n * (src.obs_dim() + 9 + 1) * 4 + n;
+            let report = TileReport {
+                seconds,
+                n_transitions: n,
+                n_episodes: tiled.source_episodes().len(),
+                raw_bytes,
+                gb_per_s: raw_bytes as f64 / seconds / 1e9,
+                out_bytes: dir_size(&args.out),
+            };
+            println!("{}", serde_json::to_string(&report)?);
+        }
+        BenchCommand::Load(args) => {
+            let t0 = Instant::now();
+            let ds = formats::read(&args.dataset, &ReadOptions::default())?;
+            let seconds = t0.elapsed().as_secs_f64();
+            let obs_bytes = ds.observations().len() * 4;
+            let bytes = ds.nbytes();
+            let peak = peak_rss_bytes();
+            let report = LoadReport {
+                seconds,
+                bytes,
+                gb_per_s: bytes as f64 / seconds / 1e9,
+                obs_bytes,
+                obs_gb_per_s: obs_bytes as f64 / seconds / 1e9,
+                peak_rss_bytes: peak,
+                in_memory_bytes: bytes,
+                rss_ratio: peak.map(|p| p as f64 / bytes as f64),
+                n_transitions: ds.n_transitions(),
+                obs_dim: ds.obs_dim(),
+                threads: rayon::current_num_threads(),
+            };
+            println!("{}", serde_json::to_string(&report)?);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

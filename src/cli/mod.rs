@@ -1,0 +1,140 @@
+//! Command-line front end: one file per subcommand, each a thin layer over the library.
+#![allow(clippy::print_stdout, clippy::print_stderr)]
+
+mod bench;
+mod convert;
+mod inspect;
+mod validate;
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use sift::formats::{self, ReadOptions};
+use sift::{Dataset, LayoutKind};
+
+/// Find the expert inside mixed-quality offline TriFinger datasets.
+#[derive(Debug, Parser)]
+#[command(name = "sift", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Summarise a dataset: task, layout, sizes, per-episode returns and success.
+    Inspect(inspect::InspectArgs),
+    /// Run every self-check on a dataset; exits non-zero naming each failure.
+    Validate(validate::ValidateArgs),
+    /// Write (a range of episodes of) any dataset in the v1 format, atomically.
+    Convert(convert::ConvertArgs),
+    /// Benchmarks: tile a dataset to full scale, time a full load.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// The field order of the observation, for `--layout`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LayoutArg {
+    /// trifinger_rl_datasets v1.
+    V1,
+    /// rrc_2022_datasets.
+    Rrc22,
+}
+
+/// How to open a dataset; shared by every subcommand that reads one.
+#[derive(Debug, Args)]
+pub struct DatasetArgs {
+    /// The dataset: a v1 `.zarr` (LMDB) directory, a Zarr directory store or an RRC22 `.hdf5`.
+    pub dataset: PathBuf,
+    /// Load only these episodes, as `START..END` (end exclusive).
+    #[arg(long, value_parser = parse_range)]
+    pub episodes: Option<Range<usize>>,
+    /// Use this observation layout instead of detecting it.
+    #[arg(long, value_enum)]
+    pub layout: Option<LayoutArg>,
+    /// Keep observations as stored instead of clipping them to the observation-space bounds.
+    #[arg(long)]
+    pub no_clip: bool,
+    /// Accept NaN and infinity in the arrays instead of refusing the file.
+    #[arg(long)]
+    pub allow_nan: bool,
+}
+
+fn parse_range(s: &str) -> Result<Range<usize>, String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("'{s}' is not START..END"))?;
+    let a: usize = a.parse().map_err(|_| format!("'{a}' is not an index"))?;
+    let b: usize = b.parse().map_err(|_| format!("'{b}' is not an index"))?;
+    if a >= b {
+        return Err(format!("empty range {a}..{b}"));
+    }
+    Ok(a..b)
+}
+
+impl DatasetArgs {
+    /// Reads the dataset with these options.
+    pub fn load(&self) -> Result<Dataset> {
+        self.load_clipped(!self.no_clip)
+    }
+
+    /// Reads the dataset, clipping or not regardless of `--no-clip`.
+    pub fn load_clipped(&self, clip: bool) -> Result<Dataset> {
+        let options = ReadOptions {
+            clip,
+            episodes: self.episodes.clone(),
+            layout: self.layout.map(|l| match l {
+                LayoutArg::V1 => LayoutKind::V1,
+                LayoutArg::Rrc22 => LayoutKind::Rrc22,
+            }),
+            allow_non_finite: self.allow_nan,
+        };
+        Ok(formats::read(&self.dataset, &options)?)
+    }
+}
+
+/// Labels to use: the explicit `--labels`, else the sidecar beside the dataset if it exists.
+pub fn labels_for(
+    dataset: &Path,
+    explicit: Option<&Path>,
+) -> Result<Option<sift::dataset::labels::Labels>> {
+    let path = match explicit {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let sidecar = formats::labels_sidecar(dataset);
+            if !sidecar.is_file() {
+                return Ok(None);
+            }
+            sidecar
+        }
+    };
+    Ok(Some(formats::read_labels(&path)?))
+}
+
+/// The built-in sample shipped in `assets/`.
+pub fn sample_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample.zarr")
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Some(Command::Inspect(args)) => inspect::run(&args),
+        Some(Command::Validate(args)) => validate::run(&args),
+        Some(Command::Convert(args)) => convert::run(&args),
+        Some(Command::Bench(cmd)) => bench::run(&cmd),
+        None => {
+            let sample = sample_path();
+            if !sample.exists() {
+                bail!("the built-in sample {} is missing", sample.display());
+            }
+            let args = inspect::InspectArgs::for_path(sample);
+            inspect::run(&args).context("inspecting the built-in sample")
+        }
+    }
+}

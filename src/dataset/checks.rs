@@ -1,0 +1,336 @@
+//! Self-checks of TRIFINGER.md section 3: they tell the layouts apart and catch corrupt files.
+//!
+//! Each check counts the rows that violate it and remembers the first one, so a report can say
+//! what is wrong and where. Checks run in parallel over episodes.
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::layout::{ACTION_DIM, FieldName, Layout, LayoutKind, Task};
+use super::{Dataset, Episode};
+use crate::trifinger::{CUBE_HALF_SIDE_M, reward};
+
+/// Tolerance for values that are copies of each other in the file (exact in practice).
+const COPY_TOL: f32 = 1e-6;
+/// Tolerance for derived values (a mean of keypoints, a recomputed reward).
+const DERIVED_TOL: f32 = 1e-4;
+
+/// How much a failed check matters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    /// The data is wrong or corrupt: `sift validate` fails.
+    Error,
+    /// Worth knowing, not a defect (for example values outside the clip bounds).
+    Info,
+}
+
+/// The outcome of one check.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckResult {
+    /// Short identifier, for example `previous_action`.
+    pub name: &'static str,
+    /// What the check asserts.
+    pub description: &'static str,
+    /// Whether a violation fails validation.
+    pub severity: Severity,
+    /// Rows examined.
+    pub checked: usize,
+    /// Rows that violate the check.
+    pub violations: usize,
+    /// The first violating row, if any.
+    pub first_row: Option<usize>,
+}
+
+impl CheckResult {
+    /// True when no row violates the check.
+    pub fn passed(&self) -> bool {
+        self.violations == 0
+    }
+}
+
+/// All checks run on a dataset.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckReport {
+    /// One entry per check, in a fixed order.
+    pub checks: Vec<CheckResult>,
+}
+
+impl CheckReport {
+    /// The error-level checks that failed.
+    pub fn failures(&self) -> impl Iterator<Item = &CheckResult> {
+        self.checks
+            .iter()
+            .filter(|c| c.severity == Severity::Error && !c.passed())
+    }
+
+    /// True when no error-level check failed.
+    pub fn ok(&self) -> bool {
+        self.failures().next().is_none()
+    }
+}
+
+/// Counts, in parallel over episodes, the rows for which `violates(row, step)` holds.
+fn count_rows(
+    episodes: &[Episode],
+    violates: impl Fn(usize, usize, usize) -> bool + Sync,
+) -> (usize, usize, Option<usize>) {
+    episodes
+        .par_iter()
+        .map(|ep| {
+            let mut n = 0;
+            let mut first = None;
+            for (t, row) in ep.rows().enumerate() {
+                if violates(row, t, ep.len) {
+                    n += 1;
+                    first = first.or(Some(row));
+                }
+            }
+            (ep.len, n, first)
+        })
+        .reduce(
+            || (0, 0, None),
+            |a, b| (a.0 + b.0, a.1 + b.1, min_opt(a.2, b.2)),
+        )
+}
+
+fn min_opt(a: Option<usize>, b: Option<usize>) -> Option<usize> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+/// Whether the achieved goal is a copy of the object position (push) or keypoints (lift).
+fn achieved_goal_matches(layout: &Layout, row: &[f32]) -> bool {
+    let ag = &row[layout.range(FieldName::AchievedGoal)];
+    let object = match layout.task {
+        Task::Push => &row[layout.range(FieldName::ObjectPosition)],
+        Task::Lift => &row[layout.range(FieldName::ObjectKeypoints)],
+    };
+    max_abs_diff(ag, object) <= COPY_TOL
+}
+
+/// Fraction of sampled rows of row-major `obs` that pass the layout-distinguishing check.
+///
+/// Used to tell v1 from RRC22: both have the same dimension, but only the right layout finds the
+/// achieved goal equal to the object position.
+pub fn layout_score(layout: &Layout, obs: &[f32]) -> f64 {
+    let d = layout.obs_dim();
+    let n = obs.len() / d.max(1);
+    if n == 0 {
+        return 0.0;
+    }
+    let step = (n / 4096).max(1);
+    let rows: Vec<usize> = (0..n).step_by(step).collect();
+    let hits = rows
+        .iter()
+        .filter(|&&r| achieved_goal_matches(layout, &obs[r * d..(r + 1) * d]))
+        .count();
+    hits as f64 / rows.len() as f64
+}
+
+/// The layout of `task` whose field order fits the data best, with its score.
+pub fn best_layout(task: Task, obs: &[f32]) -> (Layout, f64, f64) {
+    let v1 = Layout::new(task, LayoutKind::V1);
+    let rrc = Layout::new(task, LayoutKind::Rrc22);
+    let (s1, s2) = (layout_score(&v1, obs), layout_score(&rrc, obs));
+    if s1 >= s2 {
+        (v1, s1, s2)
+    } else {
+        (rrc, s2, s1)
+    }
+}
+
+/// Runs every self-check on a dataset.
+pub fn run_checks(ds: &Dataset) -> CheckReport {
+    let layout = ds.layout();
+    let d = ds.obs_dim();
+    let obs = ds.observations();
+    let row = |r: usize| &obs[r * d..(r + 1) * d];
+    let eps = ds.episodes();
+    let mut checks = Vec::new();
+    let mut push = |name, description, severity, (checked, violations, first_row)| {
+        checks.push(CheckResult {
+            name,
+            description,
+            severity,
+            checked,
+            violations,
+            first_row,
+        });
+    };
+
+    push(
+        "finite",
+        "observations, actions and rewards hold no NaN or infinity",
+        Severity::Error,
+        count_rows(eps, |r, _, _| {
+            !(row(r).iter().all(|v| v.is_finite())
+                && ds.action_row(r).iter().all(|v| v.is_finite())
+                && ds.rewards()[r].is_finite())
+        }),
+    );
+
+    let pa = layout.range(FieldName::PreviousAction);
+    push(
+        "previous_action",
+        "the observation's action field equals the previous step's action (zeros at the first step)",
+        Severity::Error,
+        count_rows(eps, |r, t, _| {
+            let field = &row(r)[pa.clone()];
+            if t == 0 {
+                field.iter().any(|v| v.abs() > COPY_TOL)
+            } else {
+                max_abs_diff(field, ds.action_row(r - 1)) > COPY_TOL
+            }
+        }),
+    );
+
+    push(
+        "achieved_goal",
+        "achieved_goal equals the object position (push) or keypoints (lift)",
+        Severity::Error,
+        count_rows(eps, |r, _, _| !achieved_goal_matches(layout, row(r))),
+    );
+
+    let dg = layout.range(FieldName::DesiredGoal);
+    let op = layout.range(FieldName::ObjectPosition);
+    let kp = layout.range(FieldName::ObjectKeypoints);
+    match layout.task {
+        Task::Push => push(
+            "goal_height",
+            "the push goal lies on the table: desired_goal z = 0.0325 m",
+            Severity::Error,
+            count_rows(eps, |r, _, _| {
+                (row(r)[dg.start + 2] - CUBE_HALF_SIDE_M).abs() > COPY_TOL
+            }),
+        ),
+        Task::Lift => push(
+            "keypoint_centroid",
+            "the object position equals the mean of the 8 keypoints",
+            Severity::Error,
+            count_rows(eps, |r, _, _| {
+                let k = &row(r)[kp.clone()];
+                let p = &row(r)[op.clone()];
+                (0..3).any(|axis| {
+                    let mean = k.iter().skip(axis).step_by(3).sum::<f32>() / 8.0;
+                    (mean - p[axis]).abs() > DERIVED_TOL
+                })
+            }),
+        ),
+    }
+
+    let rid = layout.range(FieldName::RobotId).start;
+    push(
+        "robot_id",
+        "robot_id is an integer in [0, 20]",
+        Severity::Error,
+        count_rows(eps, |r, _, _| {
+            let v = row(r)[rid];
+            v.fract() != 0.0 || !(0.0..=20.0).contains(&v)
+        }),
+    );
+
+    let ag = layout.range(FieldName::AchievedGoal);
+    push(
+        "reward",
+        "each reward equals the reward of the next step's achieved and desired goal",
+        Severity::Error,
+        count_rows(eps, |r, t, len| {
+            if t + 1 == len {
+                // The last reward depends on a state the file does not hold.
+                return false;
+            }
+            let next = row(r + 1);
+            let expected = reward::reward(&next[ag.clone()], &next[dg.clone()]);
+            (expected - ds.rewards()[r]).abs() > DERIVED_TOL
+        }),
+    );
+
+    let (low, high) = layout.obs_bounds();
+    push(
+        "within_bounds",
+        "observations lie within the official observation-space bounds (the loader clips them)",
+        Severity::Info,
+        count_rows(eps, |r, _, _| {
+            row(r)
+                .iter()
+                .zip(low.iter().zip(&high))
+                .any(|(v, (lo, hi))| v < lo || v > hi)
+        }),
+    );
+
+    let (checked, violations, first_row) = count_rows(eps, |r, _, _| {
+        ds.action_row(r)
+            .iter()
+            .any(|v| v.abs() > crate::dataset::layout::MAX_TORQUE_NM + COPY_TOL)
+    });
+    checks.push(CheckResult {
+        name: "action_bounds",
+        description: "actions lie within the torque limit of 0.397 N m",
+        severity: Severity::Info,
+        checked,
+        violations,
+        first_row,
+    });
+    debug_assert_eq!(ACTION_DIM, 9);
+    CheckReport { checks }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::testutil::synthetic_push;
+
+    #[test]
+    fn synthetic_data_passes_the_structural_checks() {
+        let ds = synthetic_push(3, 5);
+        let report = run_checks(&ds);
+        for c in &report.checks {
+            if c.name != "reward" {
+                assert!(c.passed(), "{} failed at {:?}", c.name, c.first_row);
+            }
+        }
+        let (layout, best, other) = best_layout(Task::Push, ds.observations());
+        assert_eq!(layout.kind, LayoutKind::V1);
+        assert_eq!(best, 1.0);
+        assert!(other < 0.5);
+    }
+
+    #[test]
+    fn a_corrupted_value_is_located() {
+        let ds = synthetic_push(2, 5);
+        let layout = ds.layout().clone();
+        let mut obs = ds.observations().to_vec();
+        let d = layout.obs_dim();
+        let pa = layout.range(FieldName::PreviousAction);
+        obs[7 * d + pa.start + 4] += 0.25;
+        let bad = Dataset::new(
+            layout,
+            obs,
+            ds.actions().to_vec(),
+            ds.rewards().to_vec(),
+            ds.timeouts().to_vec(),
+            ds.episodes().to_vec(),
+            ds.origin().clone(),
+        )
+        .unwrap();
+        let report = run_checks(&bad);
+        let pa = report
+            .checks
+            .iter()
+            .find(|c| c.name == "previous_action")
+            .unwrap();
+        assert_eq!((pa.violations, pa.first_row), (1, Some(7)));
+        assert!(!report.ok());
+    }
+}

@@ -1,0 +1,132 @@
+//! The RRC22 release (rrc_2022_datasets): one HDF5 file with `observations`, `actions`, `rewards`
+//! and `episode_ends`, gzip-compressed, in the older observation layout.
+//!
+//! Read with `rust-hdf5`, a pure-Rust implementation, so a fresh machine needs no libhdf5 and no
+//! CMake to build Sift.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use rust_hdf5::{DatatypeMessage, H5Dataset, H5File};
+
+use super::ArrayReader;
+use crate::error::{Result, SiftError};
+
+/// An open RRC22 file.
+pub struct Hdf5Reader {
+    path: PathBuf,
+    file: H5File,
+}
+
+impl Hdf5Reader {
+    /// Opens the file.
+    pub fn open(path: &Path) -> Result<Self> {
+        let file = H5File::open(path).map_err(|e| SiftError::UnknownFormat {
+            path: path.to_path_buf(),
+            reason: format!("HDF5: {e}"),
+        })?;
+        Ok(Hdf5Reader {
+            path: path.to_path_buf(),
+            file,
+        })
+    }
+
+    fn err(&self, array: &str, message: impl std::fmt::Display) -> SiftError {
+        SiftError::Array {
+            path: self.path.clone(),
+            array: array.into(),
+            message: message.to_string(),
+        }
+    }
+
+    fn dataset(&self, name: &str) -> Result<H5Dataset> {
+        if !self.file.dataset_names().iter().any(|n| n == name) {
+            return Err(SiftError::MissingArray {
+                path: self.path.clone(),
+                array: name.into(),
+            });
+        }
+        self.file.dataset(name).map_err(|e| self.err(name, e))
+    }
+
+    fn check_type(&self, name: &str, ds: &H5Dataset, float: bool, size: u32) -> Result<()> {
+        let dtype = ds.datatype().map_err(|e| self.err(name, e))?;
+        let ok = match dtype {
+            DatatypeMessage::FloatingPoint { size: s, .. } => float && s == size,
+            DatatypeMessage::FixedPoint {
+                size: s, signed, ..
+            } => !float && signed && s == size,
+            _ => false,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(SiftError::Dtype {
+                path: self.path.clone(),
+                array: name.into(),
+                found: format!("{dtype:?}").chars().take(60).collect(),
+                expected: if float { "float32" } else { "int64" }.into(),
+            })
+        }
+    }
+
+    fn read_rows<T: rust_hdf5::types::H5Type>(
+        &self,
+        name: &str,
+        ds: &H5Dataset,
+        rows: Range<usize>,
+        out: &mut [T],
+    ) -> Result<()> {
+        let shape = ds.shape();
+        let mut starts = vec![0usize; shape.len()];
+        let mut counts = shape.clone();
+        if let (Some(s), Some(c)) = (starts.first_mut(), counts.first_mut()) {
+            *s = rows.start;
+            *c = rows.len();
+        }
+        ds.read_slice_into(out, &starts, &counts)
+            .map_err(|e| self.err(name, e))
+    }
+}
+
+impl ArrayReader for Hdf5Reader {
+    fn shape(&self, name: &str) -> Result<Option<Vec<u64>>> {
+        match self.dataset(name) {
+            Ok(ds) => Ok(Some(ds.shape().into_iter().map(|d| d as u64).collect())),
+            Err(SiftError::MissingArray { .. }) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
+    fn read_f32_rows(
+        &self,
+        name: &str,
+        rows: Range<usize>,
+        _width: usize,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let ds = self.dataset(name)?;
+        self.check_type(name, &ds, true, 4)?;
+        self.read_rows(name, &ds, rows, out)
+    }
+
+    fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()> {
+        let ds = self.dataset(name)?;
+        let mut bytes = vec![0u8; out.len()];
+        self.read_rows(name, &ds, rows, &mut bytes)?;
+        for (o, b) in out.iter_mut().zip(bytes) {
+            *o = b != 0;
+        }
+        Ok(())
+    }
+
+    fn read_i64_all(&self, name: &str) -> Result<Vec<i64>> {
+        let ds = self.dataset(name)?;
+        self.check_type(name, &ds, false, 8)?;
+        let n = ds.total_elements();
+        super::check_alloc(&self.path, name, n, 8)?;
+        let mut out = vec![0i64; n];
+        ds.read_raw_into(&mut out).map_err(|e| self.err(name, e))?;
+        Ok(out)
+    }
+}

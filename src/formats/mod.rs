@@ -1,0 +1,509 @@
+//! Readers and writers of the on-disk formats, the only place besides `export` that touches files.
+//!
+//! - v1 (trifinger_rl_datasets): Zarr v2 inside LMDB — [`lmdb`] + [`zarr`];
+//! - Zarr v2 directory stores — [`zarr`] over zarrs' filesystem store;
+//! - RRC22 (rrc_2022_datasets): one HDF5 file — [`hdf5`];
+//! - labels sidecars (`<name>.labels.csv`).
+//!
+//! Every writer goes through [`atomic`]: it writes beside the target under a temporary name and
+//! renames, so a reader never sees a half-written dataset.
+
+pub mod atomic;
+pub mod hdf5;
+pub mod lmdb;
+pub mod memory;
+pub mod zarr;
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::dataset::labels::Labels;
+use crate::dataset::layout::{ACTION_DIM, LayoutKind};
+use crate::dataset::{
+    Dataset, Layout, Origin, RowSource, checks, episodes_from_ends, first_non_finite,
+};
+use crate::error::{Result, SiftError};
+
+pub use zarr::WriteOptions;
+
+/// The largest array Sift allocates from a header (bytes): a bound on untrusted shapes.
+///
+/// 64 GiB is far above the largest real dataset (lift, 3.6 M x 139 f32 = 2.0 GB) and still fails
+/// cleanly on a corrupt header that claims petabytes.
+pub const MAX_ARRAY_BYTES: u64 = 64 << 30;
+
+/// The on-disk formats Sift recognises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Zarr v2 inside an LMDB environment directory (trifinger_rl_datasets v1).
+    ZarrLmdb,
+    /// A plain Zarr v2 directory store.
+    ZarrDir,
+    /// An HDF5 file (rrc_2022_datasets).
+    Hdf5,
+}
+
+impl Format {
+    /// Name used in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::ZarrLmdb => "zarr-lmdb",
+            Format::ZarrDir => "zarr-dir",
+            Format::Hdf5 => "hdf5",
+        }
+    }
+}
+
+/// How to read a dataset.
+#[derive(Debug, Clone)]
+pub struct ReadOptions {
+    /// Clip observations to the observation-space bounds, as the official loader does (default).
+    pub clip: bool,
+    /// Load only these episodes (indices in the file).
+    pub episodes: Option<Range<usize>>,
+    /// Use this field order instead of detecting it.
+    pub layout: Option<LayoutKind>,
+    /// Accept NaN and infinity in observations instead of refusing the file.
+    pub allow_non_finite: bool,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        ReadOptions {
+            clip: true,
+            episodes: None,
+            layout: None,
+            allow_non_finite: false,
+        }
+    }
+}
+
+/// Random access to the named arrays of one dataset file.
+pub trait ArrayReader {
+    /// The shape of an array, or `None` if it does not exist.
+    fn shape(&self, name: &str) -> Result<Option<Vec<u64>>>;
+    /// Reads rows `rows` of a float32 array of `width` columns (1 for 1-D) into `out`.
+    fn read_f32_rows(
+        &self,
+        name: &str,
+        rows: Range<usize>,
+        width: usize,
+        out: &mut [f32],
+    ) -> Result<()>;
+    /// Reads rows `rows` of a 1-D bool array into `out`.
+    fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()>;
+    /// Reads a whole 1-D int64 array.
+    fn read_i64_all(&self, name: &str) -> Result<Vec<i64>>;
+}
+
+/// Fails if `n` elements of `elem_bytes` each exceed [`MAX_ARRAY_BYTES`].
+pub fn check_alloc(path: &Path, array: &str, n: usize, elem_bytes: usize) -> Result<()> {
+    let bytes = (n as u64).saturating_mul(elem_bytes as u64);
+    if bytes > MAX_ARRAY_BYTES {
+        return Err(SiftError::Array {
+            path: path.to_path_buf(),
+            array: array.into(),
+            message: format!(
+                "the header asks for {bytes} bytes, more than the {MAX_ARRAY_BYTES} Sift allocates"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Allocates a zeroed buffer, turning a failed allocation into an error.
+fn alloc<T: Clone + Default>(path: &Path, array: &str, n: usize) -> Result<Vec<T>> {
+    check_alloc(path, array, n, std::mem::size_of::<T>())?;
+    // Probe that the allocation can succeed, so a failure is an error and not an abort.
+    let mut probe: Vec<T> = Vec::new();
+    probe.try_reserve_exact(n).map_err(|_| SiftError::Array {
+        path: path.to_path_buf(),
+        array: array.into(),
+        message: format!("cannot allocate {n} elements"),
+    })?;
+    drop(probe);
+    Ok(memory::zeroed_vec(n))
+}
+
+/// HDF5's format signature, the first 8 bytes of the file.
+const HDF5_SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\n'];
+
+/// Recognises the format of a path.
+pub fn detect(path: &Path) -> Result<Format> {
+    let meta = std::fs::metadata(path).map_err(|e| SiftError::io(path, "opening", e))?;
+    if meta.is_dir() {
+        if path.join(lmdb::DATA_FILE).is_file() {
+            return Ok(Format::ZarrLmdb);
+        }
+        if path.join(".zgroup").is_file() || path.join("observations/.zarray").is_file() {
+            return Ok(Format::ZarrDir);
+        }
+        return Err(SiftError::UnknownFormat {
+            path: path.to_path_buf(),
+            reason: "a directory with neither data.mdb (LMDB) nor .zgroup (Zarr)".into(),
+        });
+    }
+    let mut head = [0u8; 8];
+    let n = {
+        use std::io::Read;
+        let mut f = std::fs::File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
+        f.read(&mut head)
+            .map_err(|e| SiftError::io(path, "reading", e))?
+    };
+    if n == 8 && head == HDF5_SIGNATURE {
+        return Ok(Format::Hdf5);
+    }
+    Err(SiftError::UnknownFormat {
+        path: path.to_path_buf(),
+        reason: "a file without the HDF5 signature (v1 datasets are LMDB directories)".into(),
+    })
+}
+
+/// Reads a dataset in any supported format.
+pub fn read(path: &Path, options: &ReadOptions) -> Result<Dataset> {
+    let format = detect(path)?;
+    match format {
+        Format::ZarrLmdb => {
+            let store = lmdb::LmdbStore::open(path)?;
+            read_with(path, format, &zarr::ZarrReader::new(path, store), options)
+        }
+        Format::ZarrDir => {
+            let store = zarrs::filesystem::FilesystemStore::new(path).map_err(|e| {
+                SiftError::UnknownFormat {
+                    path: path.to_path_buf(),
+                    reason: e.to_string(),
+                }
+            })?;
+            read_with(
+                path,
+                format,
+                &zarr::ZarrReader::new(path, Arc::new(store)),
+                options,
+            )
+        }
+        Format::Hdf5 => read_with(path, format, &hdf5::Hdf5Reader::open(path)?, options),
+    }
+}
+
+fn require_shape(
+    path: &Path,
+    reader: &dyn ArrayReader,
+    name: &str,
+    expected: &str,
+    ok: impl Fn(&[u64]) -> bool,
+) -> Result<Vec<u64>> {
+    let shape = reader.shape(name)?.ok_or_else(|| SiftError::MissingArray {
+        path: path.to_path_buf(),
+        array: name.into(),
+    })?;
+    if ok(&shape) {
+        Ok(shape)
+    } else {
+        Err(SiftError::Shape {
+            path: path.to_path_buf(),
+            array: name.into(),
+            found: shape,
+            expected: expected.into(),
+        })
+    }
+}
+
+/// Reads and checks the arrays through any [`ArrayReader`].
+pub fn read_with(
+    path: &Path,
+    format: Format,
+    reader: &dyn ArrayReader,
+    options: &ReadOptions,
+) -> Result<Dataset> {
+    let obs_shape = require_shape(path, reader, "observations", "(n, obs_dim)", |s| {
+        s.len() == 2
+    })?;
+    let n_total = usize::try_from(obs_shape[0]).unwrap_or(usize::MAX);
+    let obs_dim = usize::try_from(obs_shape[1]).unwrap_or(usize::MAX);
+    if n_total == 0 {
+        return Err(SiftError::Empty {
+            path: path.to_path_buf(),
+            what: "observations has 0 rows".into(),
+        });
+    }
+    let task = Layout::task_for_obs_dim(obs_dim).ok_or_else(|| SiftError::UnknownObsDim {
+        path: path.to_path_buf(),
+        dim: obs_dim,
+    })?;
+    let rows_expected = format!("({n_total}, {ACTION_DIM}) like observations");
+    require_shape(path, reader, "actions", &rows_expected, |s| {
+        s == [n_total as u64, ACTION_DIM as u64]
+    })?;
+    let n_expected = format!("({n_total},) like observations");
+    require_shape(path, reader, "rewards", &n_expected, |s| {
+        s == [n_total as u64]
+    })?;
+    let has_timeouts = reader.shape("timeouts")?.is_some();
+    if has_timeouts {
+        require_shape(path, reader, "timeouts", &n_expected, |s| {
+            s == [n_total as u64]
+        })?;
+    }
+    require_shape(path, reader, "episode_ends", "(n_episodes,)", |s| {
+        s.len() == 1
+    })?;
+
+    let ends = reader.read_i64_all("episode_ends")?;
+    let all_episodes = episodes_from_ends(path, &ends, n_total)?;
+    let range = options.episodes.clone().unwrap_or(0..all_episodes.len());
+    if range.start >= range.end || range.end > all_episodes.len() {
+        return Err(SiftError::InvalidArgument(format!(
+            "{}: episode range {}..{} is outside the file's {} episodes",
+            path.display(),
+            range.start,
+            range.end,
+            all_episodes.len()
+        )));
+    }
+    let first_row = all_episodes[range.start].start;
+    let end_row = all_episodes[range.end - 1].start + all_episodes[range.end - 1].len;
+    let rows = first_row..end_row;
+    let n = rows.len();
+    let episodes: Vec<_> = all_episodes[range.clone()]
+        .iter()
+        .map(|e| crate::dataset::Episode {
+            start: e.start - first_row,
+            len: e.len,
+        })
+        .collect();
+
+    let mut obs = alloc::<f32>(path, "observations", n.saturating_mul(obs_dim))?;
+    reader.read_f32_rows("observations", rows.clone(), obs_dim, &mut obs)?;
+    let mut actions = alloc::<f32>(path, "actions", n * ACTION_DIM)?;
+    reader.read_f32_rows("actions", rows.clone(), ACTION_DIM, &mut actions)?;
+    let mut rewards = alloc::<f32>(path, "rewards", n)?;
+    reader.read_f32_rows("rewards", rows.clone(), 1, &mut rewards)?;
+    let timeouts = if has_timeouts {
+        let mut t = alloc::<bool>(path, "timeouts", n)?;
+        reader.read_bool_rows("timeouts", rows.clone(), &mut t)?;
+        t
+    } else {
+        // RRC22 files carry no timeouts: they follow from episode_ends.
+        let mut t = vec![false; n];
+        for e in &episodes {
+            t[e.last()] = true;
+        }
+        t
+    };
+
+    let layout = match options.layout {
+        Some(kind) => Layout::new(task, kind),
+        None => {
+            let (layout, best, other) = checks::best_layout(task, &obs);
+            if best < 0.5 || best - other < 0.25 {
+                return Err(SiftError::Layout {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "cannot tell v1 from rrc22: the achieved goal matches the object in \
+                         {:.0}% / {:.0}% of rows; pass --layout v1|rrc22",
+                        best * 100.0,
+                        other * 100.0
+                    ),
+                });
+            }
+            layout
+        }
+    };
+    if !options.allow_non_finite {
+        let arrays: [(&str, &[f32], usize); 3] = [
+            ("observations", &obs, obs_dim),
+            ("actions", &actions, ACTION_DIM),
+            ("rewards", &rewards, 1),
+        ];
+        for (name, data, width) in arrays {
+            if let Some((row, col, value)) = first_non_finite(data, width) {
+                let field = if name == "observations" {
+                    layout
+                        .field_at(col)
+                        .map(|f| format!(" ({})", f.name.as_str()))
+                        .unwrap_or_default()
+                } else {
+                    String::new()
+                };
+                return Err(SiftError::NonFinite {
+                    path: path.to_path_buf(),
+                    array: name.into(),
+                    row: first_row + row,
+                    col,
+                    field,
+                    value,
+                });
+            }
+        }
+    }
+
+    let mut ds = Dataset::new(
+        layout,
+        obs,
+        actions,
+        rewards,
+        timeouts,
+        episodes,
+        Origin {
+            path: path.to_path_buf(),
+            format: format.name(),
+            first_episode: range.start,
+            first_row,
+            partial: range.len() != all_episodes.len(),
+        },
+    )?;
+    if options.clip {
+        ds.clip_to_bounds();
+    }
+    Ok(ds)
+}
+
+/// What to do when the target of a write exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Overwrite {
+    /// Refuse with [`SiftError::Exists`].
+    Refuse,
+    /// Replace it atomically.
+    Replace,
+}
+
+/// Progress and cancellation hook of a long write: called after each chunk with
+/// (chunks done, chunks in all); an `Err` (for example [`SiftError::Cancelled`]) stops the write.
+pub type ProgressFn<'a> = &'a (dyn Fn(usize, usize) -> Result<()> + Sync);
+
+/// Writes any row source in the v1 format (Zarr v2 in LMDB), atomically.
+///
+/// The arrays, dtypes and chunking follow the official files: `observations` (n, d) and
+/// `actions` (n, 9) as `<f4`, `rewards` `<f4`, `timeouts` `|b1`, `episode_ends` `<i8`, Blosc lz4 with
+/// byte shuffle by default.
+pub fn write_v1(
+    source: &dyn RowSource,
+    target: &Path,
+    options: &WriteOptions,
+    overwrite: Overwrite,
+    progress: ProgressFn<'_>,
+) -> Result<()> {
+    let n = source.n_rows();
+    let d = source.layout().obs_dim();
+    let ends = source.episode_ends();
+    // Raw size plus Blosc's worst-case overhead and LMDB's page slack.
+    let raw_bytes = n * (d + ACTION_DIM + 1) * 4 + n + ends.len() * 8;
+    let map_size = raw_bytes + raw_bytes / 4 + (64 << 20);
+    atomic::write_dir(target, overwrite, |tmp| {
+        let store = Arc::new(lmdb::LmdbStore::create(tmp, map_size)?);
+        write_arrays(source, target, store.clone(), options, progress)?;
+        let store = Arc::try_unwrap(store).map_err(|_| SiftError::Write {
+            path: target.to_path_buf(),
+            message: "the LMDB store is still in use".into(),
+        })?;
+        store.finish()
+    })
+}
+
+/// Writes any row source as a plain Zarr v2 directory store, atomically.
+pub fn write_zarr_dir(
+    source: &dyn RowSource,
+    target: &Path,
+    options: &WriteOptions,
+    overwrite: Overwrite,
+    progress: ProgressFn<'_>,
+) -> Result<()> {
+    atomic::write_dir(target, overwrite, |tmp| {
+        let store = zarrs::filesystem::FilesystemStore::new(tmp).map_err(|e| SiftError::Write {
+            path: target.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        write_arrays(source, target, Arc::new(store), options, progress)
+    })
+}
+
+/// Writes the five arrays of a dataset into a Zarr v2 store, chunk by chunk from the source.
+fn write_arrays<S>(
+    source: &dyn RowSource,
+    target: &Path,
+    store: Arc<S>,
+    options: &WriteOptions,
+    progress: ProgressFn<'_>,
+) -> Result<()>
+where
+    S: ?Sized
+        + zarrs::storage::ReadableStorageTraits
+        + zarrs::storage::WritableStorageTraits
+        + 'static,
+{
+    let n = source.n_rows();
+    let d = source.layout().obs_dim();
+    let ends = source.episode_ends();
+    if n == 0 || ends.is_empty() {
+        return Err(SiftError::Empty {
+            path: target.to_path_buf(),
+            what: "nothing to write".into(),
+        });
+    }
+    let chunk_rows = options.chunk_rows.max(1);
+    let total_chunks = 4 * n.div_ceil(chunk_rows) + 1;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let tick = || -> Result<()> {
+        let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        progress(k, total_chunks)
+    };
+    let writer = zarr::ZarrWriter::new(target, store, options.clone());
+    writer.write_group()?;
+    use zarr::Dtype;
+    let obs = writer.create_array("observations", n, d, Dtype::F32, chunk_rows)?;
+    writer.write_chunks::<f32>(&obs, |start, buf| source.fill_obs(start, buf), &tick)?;
+    let actions = writer.create_array("actions", n, ACTION_DIM, Dtype::F32, chunk_rows)?;
+    writer.write_chunks::<f32>(
+        &actions,
+        |start, buf| source.fill_actions(start, buf),
+        &tick,
+    )?;
+    let rewards = writer.create_array("rewards", n, 0, Dtype::F32, chunk_rows)?;
+    writer.write_chunks::<f32>(
+        &rewards,
+        |start, buf| source.fill_rewards(start, buf),
+        &tick,
+    )?;
+    let timeouts = writer.create_array("timeouts", n, 0, Dtype::Bool, chunk_rows)?;
+    writer.write_chunks::<bool>(
+        &timeouts,
+        |start, buf| source.fill_timeouts(start, buf),
+        &tick,
+    )?;
+    // One chunk holding every episode end, as the official files do.
+    let n_eps = ends.len();
+    let episode_ends = writer.create_array("episode_ends", n_eps, 0, Dtype::I64, n_eps)?;
+    writer.write_chunks::<i64>(&episode_ends, |_, buf| buf.copy_from_slice(&ends), &tick)
+}
+
+/// The conventional labels sidecar of a dataset: `<dir>/<stem>.labels.csv` beside
+/// `<dir>/<stem>.zarr` (or `.hdf5`, `.rrc22.hdf5`).
+pub fn labels_sidecar(dataset: &Path) -> PathBuf {
+    let name = dataset
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stem = name
+        .strip_suffix(".zarr")
+        .or_else(|| name.strip_suffix(".rrc22.hdf5"))
+        .or_else(|| name.strip_suffix(".hdf5"))
+        .or_else(|| name.strip_suffix(".h5"))
+        .unwrap_or(&name);
+    dataset.with_file_name(format!("{stem}.labels.csv"))
+}
+
+/// Reads a labels file.
+pub fn read_labels(path: &Path) -> Result<Labels> {
+    let bytes = std::fs::read(path).map_err(|e| SiftError::io(path, "reading", e))?;
+    Labels::parse(path, &bytes)
+}
+
+/// Writes a text file atomically (labels sidecars, JSON results).
+pub fn write_text(path: &Path, text: &str, overwrite: Overwrite) -> Result<()> {
+    atomic::write_file(path, overwrite, |file| {
+        use std::io::Write;
+        file.write_all(text.as_bytes())
+            .map_err(|e| SiftError::io(path, "writing", e))
+    })
+}

@@ -1,0 +1,86 @@
+//! Helpers shared by the integration tests.
+#![allow(
+    dead_code,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::print_stderr
+)]
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+use sift::formats::lmdb::LmdbStore;
+
+/// The built-in sample shipped with the project.
+pub fn sample() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample.zarr")
+}
+
+/// A dataset of `../shared/data`, or `None` (with a message saying the test skips) when absent.
+pub fn shared(name: &str) -> Option<PathBuf> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(name);
+    if path.exists() {
+        Some(path)
+    } else {
+        eprintln!("SKIP: {} not found (../shared is absent)", path.display());
+        None
+    }
+}
+
+/// Runs the `sift` binary.
+pub fn sift(args: &[&str]) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_sift"))
+        .args(args)
+        .output()
+        .expect("the sift binary runs")
+}
+
+/// Copies an LMDB-backed Zarr store key by key; `edit(key, value)` may change or drop a value.
+pub fn copy_lmdb_with(
+    src: &Path,
+    dst: &Path,
+    mut edit: impl FnMut(&str, Vec<u8>) -> Option<Vec<u8>>,
+) {
+    let from = LmdbStore::open(src).unwrap();
+    std::fs::create_dir(dst).unwrap();
+    let to = LmdbStore::create(dst, 64 << 20).unwrap();
+    for key in from.keys().unwrap() {
+        let value = from.get(&key).unwrap().unwrap();
+        if let Some(v) = edit(&key, value) {
+            to.put(&key, &v).unwrap();
+        }
+    }
+    to.finish().unwrap();
+}
+
+/// Edits one `.zarray` of a store copy with a JSON transformation.
+pub fn edit_zarray(src: &Path, dst: &Path, array: &str, f: impl Fn(&mut serde_json::Value)) {
+    let target = format!("{array}/.zarray");
+    copy_lmdb_with(src, dst, |key, value| {
+        if key == target {
+            let mut json: serde_json::Value = serde_json::from_slice(&value).unwrap();
+            f(&mut json);
+            Some(serde_json::to_vec(&json).unwrap())
+        } else {
+            Some(value)
+        }
+    });
+}
+
+/// Names and sizes of the entries of a directory, sorted (to prove nothing was written).
+pub fn listing(dir: &Path) -> Vec<(String, u64)> {
+    let mut v: Vec<(String, u64)> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                e.metadata().map(|m| m.len()).unwrap_or(0),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}

@@ -1,0 +1,222 @@
+//! The built-in sample: it loads, agrees with its labels, passes every check and round-trips.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use sift::dataset::checks::run_checks;
+use sift::dataset::stats::episode_stats;
+use sift::formats::{self, Overwrite, ReadOptions, WriteOptions};
+use sift::{LayoutKind, Task};
+
+fn no_progress(_: usize, _: usize) -> sift::Result<()> {
+    Ok(())
+}
+
+#[test]
+fn sample_agrees_with_its_labels() {
+    let ds = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    assert_eq!(ds.layout().task, Task::Push);
+    assert_eq!(ds.layout().kind, LayoutKind::V1);
+    assert_eq!(ds.n_episodes(), 40);
+    assert_eq!(ds.n_transitions(), 30_000);
+    let labels = formats::read_labels(&formats::labels_sidecar(&common::sample())).unwrap();
+    let rows = labels.for_dataset(&ds).unwrap();
+    let stats = episode_stats(&ds);
+    for (s, l) in stats.iter().zip(rows) {
+        assert_eq!(Some(s.start), l.start);
+        assert_eq!(Some(s.len), l.n_steps);
+        let r = l.return_.unwrap();
+        assert!(
+            (s.return_ - r).abs() < 1e-3,
+            "episode {}: {} vs {r}",
+            l.episode,
+            s.return_
+        );
+    }
+    assert!(rows.iter().any(|l| l.is_expert) && rows.iter().any(|l| !l.is_expert));
+}
+
+#[test]
+fn sample_passes_every_check() {
+    let options = ReadOptions {
+        clip: false,
+        ..ReadOptions::default()
+    };
+    let ds = formats::read(&common::sample(), &options).unwrap();
+    let report = run_checks(&ds);
+    for c in &report.checks {
+        assert!(c.passed(), "{} fails at {:?}", c.name, c.first_row);
+    }
+}
+
+#[test]
+fn read_write_read_is_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let options = ReadOptions {
+        clip: false,
+        ..ReadOptions::default()
+    };
+    let a = formats::read(&common::sample(), &options).unwrap();
+    let out = dir.path().join("copy.zarr");
+    formats::write_v1(
+        &a,
+        &out,
+        &WriteOptions::default(),
+        Overwrite::Refuse,
+        &no_progress,
+    )
+    .unwrap();
+    let b = formats::read(&out, &options).unwrap();
+    assert_eq!(a.observations(), b.observations());
+    assert_eq!(a.actions(), b.actions());
+    assert_eq!(a.rewards(), b.rewards());
+    assert_eq!(a.timeouts(), b.timeouts());
+    assert_eq!(a.episodes(), b.episodes());
+
+    // The same through a plain Zarr directory store, with other chunking and codec.
+    let dir_out = dir.path().join("copy-dir.zarr");
+    let other = WriteOptions {
+        chunk_rows: 1000,
+        cname: "zstd".into(),
+        clevel: 3,
+        shuffle: false,
+    };
+    formats::write_zarr_dir(&a, &dir_out, &other, Overwrite::Refuse, &no_progress).unwrap();
+    assert_eq!(formats::detect(&dir_out).unwrap(), formats::Format::ZarrDir);
+    let c = formats::read(&dir_out, &options).unwrap();
+    assert_eq!(a.observations(), c.observations());
+    assert_eq!(a.episodes(), c.episodes());
+    // Nothing but the two targets is left in the directory.
+    assert_eq!(common::listing(dir.path()).len(), 2);
+}
+
+#[test]
+fn an_existing_target_is_refused_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    let out = dir.path().join("x.zarr");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("keep"), b"user data").unwrap();
+    let err = formats::write_v1(
+        &ds,
+        &out,
+        &WriteOptions::default(),
+        Overwrite::Refuse,
+        &no_progress,
+    )
+    .unwrap_err();
+    assert!(matches!(err, sift::SiftError::Exists { .. }), "{err}");
+    assert_eq!(std::fs::read(out.join("keep")).unwrap(), b"user data");
+    formats::write_v1(
+        &ds,
+        &out,
+        &WriteOptions::default(),
+        Overwrite::Replace,
+        &no_progress,
+    )
+    .unwrap();
+    assert!(!out.join("keep").exists());
+    assert_eq!(
+        formats::read(&out, &ReadOptions::default())
+            .unwrap()
+            .n_episodes(),
+        40
+    );
+}
+
+#[test]
+fn a_range_of_episodes_loads_alone() {
+    let all = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    let part = formats::read(
+        &common::sample(),
+        &ReadOptions {
+            episodes: Some(5..9),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(part.n_episodes(), 4);
+    assert_eq!(part.origin().first_episode, 5);
+    let rows = all.episodes()[5].start..all.episodes()[8].start + all.episodes()[8].len;
+    assert_eq!(part.n_transitions(), rows.len());
+    let d = all.obs_dim();
+    assert_eq!(
+        part.observations(),
+        &all.observations()[rows.start * d..rows.end * d]
+    );
+    let stats = episode_stats(&part);
+    assert_eq!(stats[0].index, 5);
+    assert_eq!(stats[0].start, all.episodes()[5].start);
+    // Labels still match a partial load.
+    let labels = formats::read_labels(&formats::labels_sidecar(&common::sample())).unwrap();
+    assert_eq!(labels.for_dataset(&part).unwrap()[0].episode, 5);
+}
+
+#[test]
+fn clip_is_on_by_default_and_bounds_hold() {
+    let ds = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    let (low, high) = ds.layout().obs_bounds();
+    for row in ds.observations().chunks_exact(ds.obs_dim()) {
+        for ((v, lo), hi) in row.iter().zip(&low).zip(&high) {
+            assert!(v >= lo && v <= hi);
+        }
+    }
+}
+
+#[test]
+fn inspect_json_is_one_object_with_the_documented_fields() {
+    let out = common::sift(&["inspect", common::sample().to_str().unwrap(), "--json"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.trim().lines().count(), 1);
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for key in [
+        "path",
+        "task",
+        "layout",
+        "n_episodes",
+        "n_transitions",
+        "obs_dim",
+        "action_dim",
+        "episodes",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["task"], "push");
+    assert_eq!(v["layout"], "v1");
+    assert_eq!(v["obs_dim"], 97);
+    assert_eq!(v["action_dim"], 9);
+    let ep = &v["episodes"][3];
+    for key in [
+        "index",
+        "start",
+        "len",
+        "return",
+        "success",
+        "final_distance_m",
+    ] {
+        assert!(ep.get(key).is_some(), "episode lacks {key}");
+    }
+    assert_eq!(ep["index"], 3);
+    assert_eq!(ep["start"], 2250);
+}
+
+#[test]
+fn the_default_run_inspects_the_sample() {
+    let out = common::sift(&[]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("40 episodes, 30000 transitions"), "{text}");
+    assert!(text.contains("returns"));
+}
+
+#[test]
+fn validate_accepts_the_sample() {
+    let out = common::sift(&["validate", common::sample().to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!String::from_utf8(out.stdout).unwrap().contains("FAIL"));
+}
