@@ -5,7 +5,8 @@ use serde::Serialize;
 
 use super::Dataset;
 use super::layout::{FieldName, Task};
-use crate::trifinger::{SUCCESS_DISTANCE_M, reward::distance};
+use crate::trifinger::keypoints::orientation_error_rad;
+use crate::trifinger::{SUCCESS_DISTANCE_M, SUCCESS_ORIENTATION_RAD, reward::distance};
 
 /// Statistics of one episode.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -19,7 +20,8 @@ pub struct EpisodeStats {
     /// Sum of the rewards.
     #[serde(rename = "return")]
     pub return_: f64,
-    /// Success at the last step: cube position within 2 cm of the goal position.
+    /// Success at the last step: cube within 2 cm of the goal position (lift: and within 22
+    /// degrees of the goal orientation, read from the keypoints).
     pub success: bool,
     /// Cube-to-goal position distance at the last step (m).
     pub final_distance_m: f64,
@@ -29,8 +31,7 @@ pub struct EpisodeStats {
 
 /// Cube-to-goal position distance of one observation row (m).
 ///
-/// Lift goals are keypoints; their mean is the goal position (orientation is not compared, so
-/// lift success here is position-only, as documented in the README).
+/// Lift goals are keypoints; their mean is the goal position.
 pub fn goal_distance_m(ds: &Dataset, row: &[f32]) -> f32 {
     let layout = ds.layout();
     let position = &row[layout.range(FieldName::ObjectPosition)];
@@ -49,6 +50,22 @@ pub fn goal_distance_m(ds: &Dataset, row: &[f32]) -> f32 {
     }
 }
 
+/// Whether one observation row is a momentary success.
+pub fn is_success(ds: &Dataset, row: &[f32]) -> bool {
+    let layout = ds.layout();
+    if goal_distance_m(ds, row) >= SUCCESS_DISTANCE_M {
+        return false;
+    }
+    match layout.task {
+        Task::Push => true,
+        Task::Lift => {
+            let achieved = &row[layout.range(FieldName::ObjectKeypoints)];
+            let desired = &row[layout.range(FieldName::DesiredGoal)];
+            orientation_error_rad(achieved, desired) < SUCCESS_ORIENTATION_RAD
+        }
+    }
+}
+
 /// Statistics of every episode, in episode order (computed in parallel).
 pub fn episode_stats(ds: &Dataset) -> Vec<EpisodeStats> {
     let origin = ds.origin();
@@ -59,7 +76,7 @@ pub fn episode_stats(ds: &Dataset) -> Vec<EpisodeStats> {
             let return_: f64 = ds.rewards()[ep.rows()].iter().map(|&r| f64::from(r)).sum();
             let mut successes = 0usize;
             for row in ep.rows() {
-                if goal_distance_m(ds, ds.obs_row(row)) < SUCCESS_DISTANCE_M {
+                if is_success(ds, ds.obs_row(row)) {
                     successes += 1;
                 }
             }
@@ -69,7 +86,7 @@ pub fn episode_stats(ds: &Dataset) -> Vec<EpisodeStats> {
                 start: origin.first_row + ep.start,
                 len: ep.len,
                 return_,
-                success: final_distance < SUCCESS_DISTANCE_M,
+                success: is_success(ds, ds.obs_row(ep.last())),
                 final_distance_m: f64::from(final_distance),
                 mean_momentary_success: successes as f64 / ep.len.max(1) as f64,
             }

@@ -1,0 +1,187 @@
+//! Tests against the datasets in `../shared/data` (made with the official simulator). Each one
+//! skips with a message when `../shared` is absent; CI has it.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stderr)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use sift::dataset::FieldName;
+use sift::dataset::checks::run_checks;
+use sift::dataset::stats::episode_stats;
+use sift::formats::{self, Overwrite, ReadOptions, WriteOptions};
+use sift::{LayoutKind, Task};
+
+fn raw() -> ReadOptions {
+    ReadOptions {
+        clip: false,
+        ..ReadOptions::default()
+    }
+}
+
+fn agrees_with_labels(name: &str, task: Task, n_episodes: usize) {
+    let Some(path) = common::shared(name) else {
+        return;
+    };
+    let ds = formats::read(&path, &ReadOptions::default()).unwrap();
+    assert_eq!(ds.layout().task, task);
+    assert_eq!(ds.layout().kind, LayoutKind::V1);
+    assert_eq!(ds.n_episodes(), n_episodes);
+    let labels = formats::read_labels(&formats::labels_sidecar(&path)).unwrap();
+    let rows = labels.for_dataset(&ds).unwrap();
+    let stats = episode_stats(&ds);
+    for (s, l) in stats.iter().zip(rows) {
+        assert_eq!(Some(s.start), l.start, "episode {}", l.episode);
+        assert_eq!(Some(s.len), l.n_steps, "episode {}", l.episode);
+        let r = l.return_.unwrap();
+        assert!(
+            (s.return_ - r).abs() < 1e-3,
+            "episode {}: {} vs {r}",
+            l.episode,
+            s.return_
+        );
+        assert_eq!(Some(s.success), l.success, "episode {}", l.episode);
+        // The generator counts momentary success on the state after each step: one step apart.
+        let mms = l.mean_momentary_success.unwrap();
+        assert!(
+            (s.mean_momentary_success - mms).abs() <= 2.0 / s.len as f64,
+            "episode {}: {} vs {mms}",
+            l.episode,
+            s.mean_momentary_success
+        );
+    }
+    let report = run_checks(&formats::read(&path, &raw()).unwrap());
+    assert!(report.ok(), "{:?}", report.failures().collect::<Vec<_>>());
+}
+
+#[test]
+fn push_mixed_agrees_with_labels() {
+    agrees_with_labels("push-sim-mixed-dev.zarr", Task::Push, 120);
+}
+
+#[test]
+fn push_expert_agrees_with_labels() {
+    agrees_with_labels("push-sim-expert-dev.zarr", Task::Push, 60);
+}
+
+#[test]
+fn lift_mixed_agrees_with_labels() {
+    agrees_with_labels("lift-sim-mixed-dev.zarr", Task::Lift, 60);
+}
+
+#[test]
+fn rrc22_hdf5_holds_the_same_episodes_field_by_field() {
+    let (Some(v1_path), Some(h5_path)) = (
+        common::shared("push-sim-mixed-dev.zarr"),
+        common::shared("push-sim-mixed-dev.rrc22.hdf5"),
+    ) else {
+        return;
+    };
+    let v1 = formats::read(&v1_path, &raw()).unwrap();
+    let h5 = formats::read(&h5_path, &raw()).unwrap();
+    assert_eq!(h5.layout().kind, LayoutKind::Rrc22);
+    assert_eq!(h5.layout().task, Task::Push);
+    assert_eq!(v1.n_transitions(), h5.n_transitions());
+    assert_eq!(v1.episodes(), h5.episodes());
+    assert_eq!(v1.actions(), h5.actions());
+    assert_eq!(v1.rewards(), h5.rewards());
+    assert_eq!(v1.timeouts(), h5.timeouts());
+    for name in FieldName::ALL {
+        let (a, b) = (v1.layout().range(name), h5.layout().range(name));
+        for row in (0..v1.n_transitions()).step_by(7) {
+            assert_eq!(
+                &v1.obs_row(row)[a.clone()],
+                &h5.obs_row(row)[b.clone()],
+                "{} at row {row}",
+                name.as_str()
+            );
+        }
+    }
+    // And the override refuses nothing but uses the order it is given.
+    let forced = formats::read(
+        &h5_path,
+        &ReadOptions {
+            layout: Some(LayoutKind::V1),
+            episodes: Some(0..2),
+            ..raw()
+        },
+    )
+    .unwrap();
+    assert_eq!(forced.layout().kind, LayoutKind::V1);
+    assert!(
+        !run_checks(&forced).ok(),
+        "the wrong order fails its self-checks"
+    );
+}
+
+/// The Python that has zarr-python 2 and lmdb: `SIFT_PYTHON`, else the test venv.
+fn python() -> Option<PathBuf> {
+    let candidates = [
+        std::env::var_os("SIFT_PYTHON").map(PathBuf::from),
+        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")),
+    ];
+    for py in candidates.into_iter().flatten() {
+        let ok = std::process::Command::new(&py)
+            .args([
+                "-c",
+                "import zarr, lmdb; assert zarr.__version__.startswith('2')",
+            ])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if ok {
+            return Some(py);
+        }
+    }
+    eprintln!("SKIP: no Python with zarr<3 and lmdb (run ./scripts/test to set one up)");
+    None
+}
+
+#[test]
+fn zarr_python_reads_what_sift_writes() {
+    let Some(py) = python() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = formats::read(&common::sample(), &raw()).unwrap();
+    let out = dir.path().join("written.zarr");
+    formats::write_v1(
+        &ds,
+        &out,
+        &WriteOptions::default(),
+        Overwrite::Refuse,
+        &|_, _| Ok(()),
+    )
+    .unwrap();
+    let dump = dir.path().join("dump");
+    std::fs::create_dir(&dump).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/py/dump_v1.py");
+    let status = std::process::Command::new(&py)
+        .arg(&script)
+        .arg(&out)
+        .arg(&dump)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dump.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["observations"]["dtype"], "<f4");
+    assert_eq!(meta["observations"]["shape"][1], 97);
+    assert_eq!(meta["timeouts"]["dtype"], "|b1");
+    assert_eq!(meta["episode_ends"]["dtype"], "<i8");
+    assert_eq!(meta["observations"]["compressor"]["id"], "blosc");
+    assert_eq!(meta["observations"]["compressor"]["cname"], "lz4");
+    assert_eq!(meta["observations"]["compressor"]["shuffle"], 1);
+    let f32_bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let read = |name: &str| std::fs::read(dump.join(format!("{name}.bin"))).unwrap();
+    assert!(read("observations") == f32_bytes(ds.observations()));
+    assert!(read("actions") == f32_bytes(ds.actions()));
+    assert!(read("rewards") == f32_bytes(ds.rewards()));
+    let timeouts: Vec<u8> = ds.timeouts().iter().map(|&t| u8::from(t)).collect();
+    assert!(read("timeouts") == timeouts);
+    let ends: Vec<u8> = ds
+        .episode_ends()
+        .iter()
+        .flat_map(|e| e.to_le_bytes())
+        .collect();
+    assert!(read("episode_ends") == ends);
+}
