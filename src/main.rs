@@ -10,6 +10,14 @@ fn main() -> ExitCode {
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,
+        Err(e)
+            if e
+                .downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            // The reader of our output went away (`sift inspect ... | head`): not an error.
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             // One line: the error and its causes, as the brief asks of bad input.
             #[allow(clippy::print_stderr)]

@@ -137,7 +137,7 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
                 gb_per_s: raw_bytes as f64 / seconds / 1e9,
                 out_bytes: dir_size(&args.out),
             };
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
         }
         BenchCommand::Load(args) => {
             let t0 = Instant::now();
@@ -159,7 +159,7 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
                 obs_dim: ds.obs_dim(),
                 threads: rayon::current_num_threads(),
             };
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
         }
     }
     Ok(ExitCode::SUCCESS)

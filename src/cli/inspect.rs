@@ -114,9 +114,9 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode> {
             .collect(),
     };
     if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
+        outln!("{}", serde_json::to_string(&summary)?);
     } else {
-        print_text(&ds, &summary, &stats, rows, args.bins);
+        print_text(&ds, &summary, &stats, rows, args.bins)?;
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -127,9 +127,9 @@ fn print_text(
     stats: &[EpisodeStats],
     labels: Option<&[EpisodeLabel]>,
     bins: usize,
-) {
-    println!("{}", s.path);
-    println!(
+) -> Result<()> {
+    outln!("{}", s.path);
+    outln!(
         "  format {}  task {}  layout {}  obs_dim {}  action_dim {}",
         s.format, s.task, s.layout, s.obs_dim, s.action_dim
     );
@@ -138,7 +138,7 @@ fn print_text(
         lens.iter().min().copied().unwrap_or(0),
         lens.iter().max().copied().unwrap_or(0),
     );
-    println!(
+    outln!(
         "  {} episodes, {} transitions (episode length {}{}), observations {}",
         s.n_episodes,
         s.n_transitions,
@@ -154,13 +154,13 @@ fn print_text(
             "as stored"
         }
     );
-    println!(
+    outln!(
         "  mean return {:.1}, success at the last step {:.0}%",
         s.mean_return,
         s.success_rate * 100.0
     );
     if let (Some(path), Some(rows)) = (&s.labels, labels) {
-        println!(
+        outln!(
             "  labels {path}: {} expert of {} episodes",
             s.n_expert.unwrap_or(0),
             rows.len()
@@ -172,7 +172,7 @@ fn print_text(
             let idx: Vec<usize> = (0..rows.len()).filter(|&i| rows[i].policy == p).collect();
             let mean = idx.iter().map(|&i| stats[i].return_).sum::<f64>() / idx.len() as f64;
             let succ = idx.iter().filter(|&&i| stats[i].success).count();
-            println!(
+            outln!(
                 "    {p:<14} {:>5} episodes  mean return {mean:>7.1}  success {:>3.0}%",
                 idx.len(),
                 100.0 * succ as f64 / idx.len() as f64
@@ -195,7 +195,7 @@ fn print_text(
         }
         counts
     });
-    println!(
+    outln!(
         "\n  returns{}",
         if expert_hist.is_some() {
             "  (# expert, . other)"
@@ -215,6 +215,7 @@ fn print_text(
             }
             None => "#".repeat(bar_len),
         };
-        println!("  {lo:>8.1} | {bar:<50} {count}");
+        outln!("  {lo:>8.1} | {bar:<50} {count}");
     }
+    Ok(())
 }

@@ -1,6 +1,14 @@
 //! Command-line front end: one file per subcommand, each a thin layer over the library.
 #![allow(clippy::print_stdout, clippy::print_stderr)]
 
+/// `println!` that returns an error instead of panicking when stdout is closed (`sift ... | head`).
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)?;
+    }};
+}
+
 mod bench;
 mod convert;
 mod inspect;

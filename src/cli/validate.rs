@@ -32,9 +32,9 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
     }
     let report = run_checks(&ds);
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        outln!("{}", serde_json::to_string(&report)?);
     } else {
-        println!(
+        outln!(
             "{}: {} {} ({} episodes, {} transitions)",
             ds.origin().path.display(),
             ds.layout().name(),
@@ -57,7 +57,7 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
                 ),
                 None => String::new(),
             };
-            println!("  {status} {:<18} {}{detail}", c.name, c.description);
+            outln!("  {status} {:<18} {}{detail}", c.name, c.description);
         }
     }
     let failures: Vec<&str> = report.failures().map(|c| c.name).collect();

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use rust_hdf5::{DatatypeMessage, H5Dataset, H5File};
 
-use super::ArrayReader;
+use super::{ArrayReader, RowHook};
 use crate::error::{Result, SiftError};
 
 /// An open RRC22 file.
@@ -102,12 +102,21 @@ impl ArrayReader for Hdf5Reader {
         &self,
         name: &str,
         rows: Range<usize>,
-        _width: usize,
+        width: usize,
         out: &mut [f32],
+        hook: Option<RowHook<'_>>,
     ) -> Result<()> {
         let ds = self.dataset(name)?;
         self.check_type(name, &ds, true, 4)?;
-        self.read_rows(name, &ds, rows, out)
+        self.read_rows(name, &ds, rows, out)?;
+        if let Some(hook) = hook {
+            use rayon::prelude::*;
+            let block_rows = 4096;
+            out.par_chunks_mut(block_rows * width.max(1))
+                .enumerate()
+                .for_each(|(i, piece)| hook(i * block_rows, piece));
+        }
+        Ok(())
     }
 
     fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()> {

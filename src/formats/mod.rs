@@ -17,6 +17,7 @@ pub mod zarr;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::dataset::labels::Labels;
 use crate::dataset::layout::{ACTION_DIM, LayoutKind};
@@ -79,17 +80,25 @@ impl Default for ReadOptions {
     }
 }
 
+/// A transform of freshly decoded rows: `(first_row, piece)`.
+pub type RowHook<'a> = &'a (dyn Fn(usize, &mut [f32]) + Sync);
+
 /// Random access to the named arrays of one dataset file.
 pub trait ArrayReader {
     /// The shape of an array, or `None` if it does not exist.
     fn shape(&self, name: &str) -> Result<Option<Vec<u64>>>;
     /// Reads rows `rows` of a float32 array of `width` columns (1 for 1-D) into `out`.
+    ///
+    /// `hook(first_row, piece)` runs on each decoded piece of whole rows (`first_row` counted
+    /// from the start of `out`) while it is still hot in cache: the clip and the finiteness check
+    /// cost no extra pass over memory.
     fn read_f32_rows(
         &self,
         name: &str,
         rows: Range<usize>,
         width: usize,
         out: &mut [f32],
+        hook: Option<RowHook<'_>>,
     ) -> Result<()>;
     /// Reads rows `rows` of a 1-D bool array into `out`.
     fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()>;
@@ -274,28 +283,20 @@ pub fn read_with(
         .collect();
 
     let mut obs = alloc::<f32>(path, "observations", n.saturating_mul(obs_dim))?;
-    reader.read_f32_rows("observations", rows.clone(), obs_dim, &mut obs)?;
-    let mut actions = alloc::<f32>(path, "actions", n * ACTION_DIM)?;
-    reader.read_f32_rows("actions", rows.clone(), ACTION_DIM, &mut actions)?;
-    let mut rewards = alloc::<f32>(path, "rewards", n)?;
-    reader.read_f32_rows("rewards", rows.clone(), 1, &mut rewards)?;
-    let timeouts = if has_timeouts {
-        let mut t = alloc::<bool>(path, "timeouts", n)?;
-        reader.read_bool_rows("timeouts", rows.clone(), &mut t)?;
-        t
-    } else {
-        // RRC22 files carry no timeouts: they follow from episode_ends.
-        let mut t = vec![false; n];
-        for e in &episodes {
-            t[e.last()] = true;
-        }
-        t
-    };
-
+    // The layout decides the clip bounds, so it is detected first, on a probe of the first rows.
+    let probe_rows = n.min(4096);
+    reader.read_f32_rows(
+        "observations",
+        rows.start..rows.start + probe_rows,
+        obs_dim,
+        &mut obs[..probe_rows * obs_dim],
+        None,
+    )?;
     let layout = match options.layout {
         Some(kind) => Layout::new(task, kind),
         None => {
-            let (layout, best, other) = checks::best_layout(task, &obs);
+            let (layout, best, other) =
+                checks::best_layout(task, &obs[..probe_rows * obs_dim]);
             if best < 0.5 || best - other < 0.25 {
                 return Err(SiftError::Layout {
                     path: path.to_path_buf(),
@@ -310,35 +311,68 @@ pub fn read_with(
             layout
         }
     };
-    if !options.allow_non_finite {
-        let arrays: [(&str, &[f32], usize); 3] = [
-            ("observations", &obs, obs_dim),
-            ("actions", &actions, ACTION_DIM),
-            ("rewards", &rewards, 1),
-        ];
-        for (name, data, width) in arrays {
-            if let Some((row, col, value)) = first_non_finite(data, width) {
-                let field = if name == "observations" {
-                    layout
-                        .field_at(col)
-                        .map(|f| format!(" ({})", f.name.as_str()))
-                        .unwrap_or_default()
-                } else {
-                    String::new()
-                };
-                return Err(SiftError::NonFinite {
-                    path: path.to_path_buf(),
-                    array: name.into(),
-                    row: first_row + row,
-                    col,
-                    field,
-                    value,
-                });
+    let (low, high) = layout.obs_bounds();
+    let first_bad = AtomicUsize::new(usize::MAX);
+    let hook = |first_row: usize, piece: &mut [f32]| {
+        for (r, row) in piece.chunks_exact_mut(obs_dim).enumerate() {
+            if let Some(c) = row.iter().position(|v| !v.is_finite()) {
+                first_bad.fetch_min((first_row + r) * obs_dim + c, Ordering::Relaxed);
             }
+            if options.clip {
+                for ((v, lo), hi) in row.iter_mut().zip(&low).zip(&high) {
+                    *v = v.clamp(*lo, *hi);
+                }
+            }
+        }
+    };
+    reader.read_f32_rows("observations", rows.clone(), obs_dim, &mut obs, Some(&hook))?;
+    let mut actions = alloc::<f32>(path, "actions", n * ACTION_DIM)?;
+    reader.read_f32_rows("actions", rows.clone(), ACTION_DIM, &mut actions, None)?;
+    let mut rewards = alloc::<f32>(path, "rewards", n)?;
+    reader.read_f32_rows("rewards", rows.clone(), 1, &mut rewards, None)?;
+    let timeouts = if has_timeouts {
+        let mut t = alloc::<bool>(path, "timeouts", n)?;
+        reader.read_bool_rows("timeouts", rows.clone(), &mut t)?;
+        t
+    } else {
+        // RRC22 files carry no timeouts: they follow from episode_ends.
+        let mut t = vec![false; n];
+        for e in &episodes {
+            t[e.last()] = true;
+        }
+        t
+    };
+
+    if !options.allow_non_finite {
+        let bad = first_bad.into_inner();
+        let obs_bad = (bad != usize::MAX).then(|| (bad / obs_dim, bad % obs_dim, obs[bad]));
+        let others = [("actions", &actions, ACTION_DIM), ("rewards", &rewards, 1)];
+        let found = obs_bad.map(|b| ("observations", b)).or_else(|| {
+            others
+                .iter()
+                .find_map(|(name, data, width)| first_non_finite(data, *width).map(|b| (*name, b)))
+        });
+        if let Some((name, (row, col, value))) = found {
+            let field = if name == "observations" {
+                layout
+                    .field_at(col)
+                    .map(|f| format!(" ({})", f.name.as_str()))
+                    .unwrap_or_default()
+            } else {
+                String::new()
+            };
+            return Err(SiftError::NonFinite {
+                path: path.to_path_buf(),
+                array: name.into(),
+                row: first_row + row,
+                col,
+                field,
+                value,
+            });
         }
     }
 
-    let mut ds = Dataset::new(
+    Dataset::new(
         layout,
         obs,
         actions,
@@ -352,11 +386,7 @@ pub fn read_with(
             first_row,
             partial: range.len() != all_episodes.len(),
         },
-    )?;
-    if options.clip {
-        ds.clip_to_bounds();
-    }
-    Ok(ds)
+    )
 }
 
 /// What to do when the target of a write exists.

@@ -14,7 +14,7 @@ use zarrs::array::{Array, ArrayBytes, ArrayMetadata};
 use zarrs::metadata::v2::ArrayMetadataV2;
 use zarrs::storage::{ReadableStorageTraits, StoreKey, WritableStorageTraits};
 
-use super::ArrayReader;
+use super::{ArrayReader, RowHook};
 use crate::error::{Result, SiftError};
 
 /// The parts of a `.zarray` document that Sift checks itself before decoding.
@@ -107,7 +107,7 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ZarrReader<S> {
         width: usize,
         elem_bytes: usize,
         out: &mut [T],
-        copy: impl Fn(&[u8], &mut [T]) + Sync,
+        copy: impl Fn(&[u8], usize, &mut [T]) + Sync,
     ) -> Result<()> {
         let header = self.header(name)?;
         let chunk_rows = usize::try_from(header.chunks[0]).unwrap_or(usize::MAX);
@@ -123,20 +123,20 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ZarrReader<S> {
         let array = self.open(name)?;
         let rank = header.shape.len();
         // Split `out` into disjoint pieces, one per chunk, so chunks decode in parallel.
-        let mut pieces: Vec<(u64, usize, &mut [T])> = Vec::new();
+        let mut pieces: Vec<(u64, usize, usize, &mut [T])> = Vec::new();
         let mut rest = out;
         let mut row = rows.start;
         while row < rows.end {
             let chunk = row / chunk_rows;
             let chunk_end = ((chunk + 1) * chunk_rows).min(rows.end);
             let (head, tail) = rest.split_at_mut((chunk_end - row) * width);
-            pieces.push((chunk as u64, row - chunk * chunk_rows, head));
+            pieces.push((chunk as u64, row - chunk * chunk_rows, row - rows.start, head));
             rest = tail;
             row = chunk_end;
         }
         pieces
             .into_par_iter()
-            .try_for_each(|(chunk, offset_rows, dst)| -> Result<()> {
+            .try_for_each(|(chunk, offset_rows, dst_row, dst)| -> Result<()> {
                 let indices: Vec<u64> = if rank == 1 {
                     vec![chunk]
                 } else {
@@ -163,7 +163,7 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ZarrReader<S> {
                         ),
                     )
                 })?;
-                copy(src, dst);
+                copy(src, dst_row, dst);
                 Ok(())
             })
     }
@@ -197,12 +197,16 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ArrayReader for ZarrReader<S> 
         rows: Range<usize>,
         width: usize,
         out: &mut [f32],
+        hook: Option<RowHook<'_>>,
     ) -> Result<()> {
         let header = self.header(name)?;
         self.check_dtype(name, &header, &["<f4", "float32"])?;
-        self.read_rows_bytes(name, rows, width, 4, out, |src, dst| {
+        self.read_rows_bytes(name, rows, width, 4, out, |src, dst_row, dst| {
             for (d, s) in dst.iter_mut().zip(src.chunks_exact(4)) {
                 *d = f32::from_ne_bytes([s[0], s[1], s[2], s[3]]);
+            }
+            if let Some(hook) = hook {
+                hook(dst_row, dst);
             }
         })
     }
@@ -210,7 +214,7 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ArrayReader for ZarrReader<S> 
     fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()> {
         let header = self.header(name)?;
         self.check_dtype(name, &header, &["|b1", "bool"])?;
-        self.read_rows_bytes(name, rows, 1, 1, out, |src, dst| {
+        self.read_rows_bytes(name, rows, 1, 1, out, |src, _, dst| {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d = *s != 0;
             }
@@ -223,7 +227,7 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ArrayReader for ZarrReader<S> 
         let n = usize::try_from(header.shape.first().copied().unwrap_or(0)).unwrap_or(0);
         super::check_alloc(&self.path, name, n, 8)?;
         let mut out = vec![0i64; n];
-        self.read_rows_bytes(name, 0..n, 1, 8, &mut out, |src, dst| {
+        self.read_rows_bytes(name, 0..n, 1, 8, &mut out, |src, _, dst| {
             for (d, s) in dst.iter_mut().zip(src.chunks_exact(8)) {
                 let mut b = [0u8; 8];
                 b.copy_from_slice(s);
