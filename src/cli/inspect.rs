@@ -131,7 +131,11 @@ fn print_text(
     outln!("{}", s.path);
     outln!(
         "  format {}  task {}  layout {}  obs_dim {}  action_dim {}",
-        s.format, s.task, s.layout, s.obs_dim, s.action_dim
+        s.format,
+        s.task,
+        s.layout,
+        s.obs_dim,
+        s.action_dim
     );
     let lens: Vec<usize> = ds.episodes().iter().map(|e| e.len).collect();
     let (min_len, max_len) = (

@@ -295,8 +295,7 @@ pub fn read_with(
     let layout = match options.layout {
         Some(kind) => Layout::new(task, kind),
         None => {
-            let (layout, best, other) =
-                checks::best_layout(task, &obs[..probe_rows * obs_dim]);
+            let (layout, best, other) = checks::best_layout(task, &obs[..probe_rows * obs_dim]);
             if best < 0.5 || best - other < 0.25 {
                 return Err(SiftError::Layout {
                     path: path.to_path_buf(),

@@ -130,7 +130,12 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ZarrReader<S> {
             let chunk = row / chunk_rows;
             let chunk_end = ((chunk + 1) * chunk_rows).min(rows.end);
             let (head, tail) = rest.split_at_mut((chunk_end - row) * width);
-            pieces.push((chunk as u64, row - chunk * chunk_rows, row - rows.start, head));
+            pieces.push((
+                chunk as u64,
+                row - chunk * chunk_rows,
+                row - rows.start,
+                head,
+            ));
             rest = tail;
             row = chunk_end;
         }
