@@ -8,6 +8,8 @@
 pub mod dataset;
 pub mod error;
 pub mod formats;
+pub mod memory;
+pub mod symmetry;
 pub mod trifinger;
 
 pub use dataset::{Dataset, Episode, Layout, LayoutKind, Task};

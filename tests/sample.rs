@@ -220,3 +220,40 @@ fn validate_accepts_the_sample() {
     );
     assert!(!String::from_utf8(out.stdout).unwrap().contains("FAIL"));
 }
+
+#[test]
+fn provenance_survives_writing_and_partial_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    let augmented = sift::symmetry::Augmented::new(&ds);
+    let out = dir.path().join("aug.zarr");
+    formats::write_v1(
+        &augmented,
+        &out,
+        &WriteOptions::default(),
+        Overwrite::Refuse,
+        &no_progress,
+    )
+    .unwrap();
+    let all = formats::read(&out, &ReadOptions::default()).unwrap();
+    let p = all.provenance().unwrap();
+    assert_eq!(p.len(), 120);
+    assert_eq!(p[41].rotation, sift::symmetry::Rotation::MINUS_120);
+    assert_eq!(p[41].source_episode, 1);
+    let part = formats::read(
+        &out,
+        &ReadOptions {
+            episodes: Some(78..82),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap();
+    let q = part.provenance().unwrap();
+    assert_eq!(q[1].rotation, sift::symmetry::Rotation::MINUS_120);
+    assert_eq!(q[2].rotation, sift::symmetry::Rotation::MINUS_240);
+    assert_eq!(q[2].source_episode, 0);
+    // Streaming and in-memory augmentation agree bit for bit.
+    let in_memory = sift::symmetry::augment(&ds).unwrap();
+    assert_eq!(in_memory.observations(), all.observations());
+    assert_eq!(in_memory.actions(), all.actions());
+}

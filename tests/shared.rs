@@ -185,3 +185,112 @@ fn zarr_python_reads_what_sift_writes() {
         .collect();
     assert!(read("episode_ends") == ends);
 }
+
+#[test]
+fn forward_kinematics_matches_the_official_fixture() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/fixtures/trifingerpro_kinematics_data.json");
+    let Ok(bytes) = std::fs::read(&path) else {
+        eprintln!("SKIP: {} not found (../shared is absent)", path.display());
+        return;
+    };
+    let fixture: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    let joints = fixture["joint_positions"].as_array().unwrap();
+    let tips = fixture["tip_positions"].as_array().unwrap();
+    assert_eq!(joints.len(), 217);
+    let mut worst = 0.0f64;
+    for (q, t) in joints.iter().zip(tips) {
+        let q: Vec<f64> = q
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        for f in 0..3 {
+            let got = sift::trifinger::kinematics::fingertip_position(
+                f,
+                [q[3 * f], q[3 * f + 1], q[3 * f + 2]],
+            );
+            for axis in 0..3 {
+                let expected = t[f][axis].as_f64().unwrap();
+                worst = worst.max((got[axis] - expected).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-6, "worst error {worst} m");
+}
+
+#[test]
+fn augmented_shared_datasets_pass_every_check() {
+    for name in [
+        "push-sim-mixed-dev.zarr",
+        "lift-sim-mixed-dev.zarr",
+        "push-sim-mixed-dev.rrc22.hdf5",
+    ] {
+        let Some(path) = common::shared(name) else {
+            return;
+        };
+        let ds = formats::read(&path, &raw()).unwrap();
+        let aug = sift::symmetry::augment(&ds).unwrap();
+        assert_eq!(aug.n_episodes(), 3 * ds.n_episodes());
+        assert_eq!(aug.n_transitions(), 3 * ds.n_transitions());
+        let report = run_checks(&aug);
+        assert!(
+            report.ok(),
+            "{name}: {:?}",
+            report.failures().collect::<Vec<_>>()
+        );
+        // The raw part is the input, bit for bit, and the provenance says which copy is which.
+        assert_eq!(
+            &aug.observations()[..ds.observations().len()],
+            ds.observations()
+        );
+        let p = aug.provenance().unwrap();
+        assert_eq!(
+            p[ds.n_episodes()].rotation,
+            sift::symmetry::Rotation::MINUS_120
+        );
+        assert_eq!(p[2 * ds.n_episodes() + 7].source_episode, 7);
+        // Returns are invariant.
+        let (a, b) = (episode_stats(&ds), episode_stats(&aug));
+        for (i, s) in a.iter().enumerate() {
+            assert!((b[i + 2 * ds.n_episodes()].return_ - s.return_).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn validate_accepts_what_augment_writes() {
+    let Some(path) = common::shared("push-sim-mixed-dev.zarr") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("aug.zarr");
+    let run = common::sift(&[
+        "augment",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let check = common::sift(&["validate", out.to_str().unwrap()]);
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stdout)
+    );
+    let back = formats::read(&out, &raw()).unwrap();
+    assert_eq!(back.n_episodes(), 360);
+    assert_eq!(
+        back.provenance().unwrap()[359].rotation,
+        sift::symmetry::Rotation::MINUS_240
+    );
+    // The labels came along: every copy keeps its source episode's label.
+    let labels = formats::read_labels(&formats::labels_sidecar(&out)).unwrap();
+    let src = formats::read_labels(&formats::labels_sidecar(&path)).unwrap();
+    assert_eq!(labels.rows[240 + 17].policy, src.rows[17].policy);
+}

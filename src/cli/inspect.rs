@@ -55,6 +55,12 @@ struct EpisodeJson<'a> {
     policy: Option<&'a str>,
     #[serde(skip_serializing_if = "Option::is_none")]
     is_expert: Option<bool>,
+    /// For augmented data: `raw`, `-120` or `-240`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    copy: Option<&'static str>,
+    /// For augmented data: the raw episode this one was made from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    source_episode: Option<usize>,
 }
 
 #[derive(Serialize)]
@@ -110,6 +116,8 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode> {
                 stats: s,
                 policy: rows.map(|r| r[i].policy.as_str()),
                 is_expert: rows.map(|r| r[i].is_expert),
+                copy: ds.provenance().map(|p| p[i].rotation.label()),
+                source_episode: ds.provenance().map(|p| p[i].source_episode),
             })
             .collect(),
     };
@@ -158,6 +166,16 @@ fn print_text(
             "as stored"
         }
     );
+    if let Some(p) = ds.provenance() {
+        let per_copy: Vec<String> = sift::symmetry::Rotation::ALL
+            .iter()
+            .map(|r| {
+                let n = p.iter().filter(|e| e.rotation == *r).count();
+                format!("{n} {}", r.label())
+            })
+            .collect();
+        outln!("  augmented: {} episodes", per_copy.join(", "));
+    }
     outln!(
         "  mean return {:.1}, success at the last step {:.0}%",
         s.mean_return,

@@ -9,6 +9,7 @@ macro_rules! outln {
     }};
 }
 
+mod augment;
 mod bench;
 mod convert;
 mod inspect;
@@ -40,6 +41,8 @@ enum Command {
     Validate(validate::ValidateArgs),
     /// Write (a range of episodes of) any dataset in the v1 format, atomically.
     Convert(convert::ConvertArgs),
+    /// Write the dataset followed by its -120 and -240 degree rotated copies (v1 format).
+    Augment(augment::AugmentArgs),
     /// Benchmarks: tile a dataset to full scale, time a full load.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -135,6 +138,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Inspect(args)) => inspect::run(&args),
         Some(Command::Validate(args)) => validate::run(&args),
         Some(Command::Convert(args)) => convert::run(&args),
+        Some(Command::Augment(args)) => augment::run(&args),
         Some(Command::Bench(cmd)) => bench::run(&cmd),
         None => {
             let sample = sample_path();

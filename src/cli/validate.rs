@@ -57,7 +57,7 @@ pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
                 ),
                 None => String::new(),
             };
-            outln!("  {status} {:<18} {}{detail}", c.name, c.description);
+            outln!("  {status} {:<20} {}{detail}", c.name, c.description);
         }
     }
     let failures: Vec<&str> = report.failures().map(|c| c.name).collect();

@@ -8,12 +8,17 @@ use serde::Serialize;
 
 use super::layout::{ACTION_DIM, FieldName, Layout, LayoutKind, Task};
 use super::{Dataset, Episode};
-use crate::trifinger::{CUBE_HALF_SIDE_M, reward};
+use crate::trifinger::{CUBE_HALF_SIDE_M, keypoints, kinematics, reward};
 
 /// Tolerance for values that are copies of each other in the file (exact in practice).
 const COPY_TOL: f32 = 1e-6;
 /// Tolerance for derived values (a mean of keypoints, a recomputed reward).
 const DERIVED_TOL: f32 = 1e-4;
+/// Tolerance of forward kinematics against the stored tips (m). On the simulated datasets the
+/// median error is 1e-8 m and the 99th percentile 1.6e-5 m, but about 1 row in 2,500 (joints at a
+/// limit, fingers in contact) is off by up to 6.2e-4 m; a corrupted joint angle moves a tip by
+/// centimetres.
+const KINEMATICS_TOL: f32 = 1e-3;
 
 /// How much a failed check matters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -253,6 +258,34 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
             let next = row(r + 1);
             let expected = reward::reward(&next[ag.clone()], &next[dg.clone()]);
             (expected - ds.rewards()[r]).abs() > DERIVED_TOL
+        }),
+    );
+
+    let q = layout.range(FieldName::ObjectOrientation);
+    push(
+        "keypoints_pose",
+        "the 8 keypoints are the corners of the cube at the stored position and orientation",
+        Severity::Error,
+        count_rows(eps, |r, _, _| {
+            let row = row(r);
+            let expected = keypoints::keypoints_from_pose(&row[op.clone()], &row[q.clone()]);
+            max_abs_diff(&expected, &row[kp.clone()]) > DERIVED_TOL
+        }),
+    );
+
+    let jp = layout.range(FieldName::JointPosition);
+    let tp = layout.range(FieldName::FingertipPosition);
+    push(
+        "fingertip_kinematics",
+        "fingertip positions equal the forward kinematics of the joint positions",
+        Severity::Error,
+        count_rows(eps, |r, _, _| {
+            let row = row(r);
+            let tips = kinematics::fingertip_positions(&row[jp.clone()]);
+            let stored = &row[tp.clone()];
+            tips.iter().enumerate().any(|(f, t)| {
+                (0..3).any(|a| (t[a] as f32 - stored[3 * f + a]).abs() > KINEMATICS_TOL)
+            })
         }),
     );
 

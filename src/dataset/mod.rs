@@ -39,6 +39,15 @@ impl Episode {
     }
 }
 
+/// Where an episode of an augmented dataset came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeProvenance {
+    /// Which copy: the raw data or one of the rotations.
+    pub rotation: crate::symmetry::Rotation,
+    /// The episode of the raw dataset it was made from.
+    pub source_episode: usize,
+}
+
 /// Where a dataset came from, for messages and for the JSON summary.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Origin {
@@ -77,6 +86,7 @@ pub struct Dataset {
     timeouts: Vec<bool>,
     episodes: Vec<Episode>,
     origin: Origin,
+    provenance: Option<Vec<EpisodeProvenance>>,
 }
 
 /// Builds the episode table from `episode_ends` (index of each episode's last step).
@@ -210,7 +220,29 @@ impl Dataset {
             timeouts,
             episodes,
             origin,
+            provenance: None,
         })
+    }
+
+    /// Attaches per-episode provenance (one entry per episode).
+    pub fn with_provenance(mut self, provenance: Vec<EpisodeProvenance>) -> Result<Self> {
+        if provenance.len() != self.episodes.len() {
+            return Err(SiftError::EpisodeEnds {
+                path: self.origin.path.clone(),
+                message: format!(
+                    "provenance lists {} episodes, the dataset has {}",
+                    provenance.len(),
+                    self.episodes.len()
+                ),
+            });
+        }
+        self.provenance = Some(provenance);
+        Ok(self)
+    }
+
+    /// Which copy each episode is, for augmented data.
+    pub fn provenance(&self) -> Option<&[EpisodeProvenance]> {
+        self.provenance.as_deref()
     }
 
     /// The observation layout.
@@ -336,6 +368,10 @@ pub(crate) mod testutil {
         let ag = layout.range(FieldName::AchievedGoal);
         let op = layout.range(FieldName::ObjectPosition);
         let dg = layout.range(FieldName::DesiredGoal);
+        let q = layout.range(FieldName::ObjectOrientation);
+        let kp = layout.range(FieldName::ObjectKeypoints);
+        let jp = layout.range(FieldName::JointPosition);
+        let tp = layout.range(FieldName::FingertipPosition);
         for e in 0..n_episodes {
             for t in 0..len {
                 let row = e * len + t;
@@ -351,6 +387,20 @@ pub(crate) mod testutil {
                 for k in 0..3 {
                     obs[row * d + op.start + k] = pos[k];
                     obs[row * d + ag.start + k] = pos[k];
+                }
+                let quat = [0.0, 0.0, 0.0, 1.0];
+                obs[row * d + q.start..row * d + q.end].copy_from_slice(&quat);
+                let kps = crate::trifinger::keypoints::keypoints_from_pose(&pos, &quat);
+                obs[row * d + kp.start..row * d + kp.end].copy_from_slice(&kps);
+                let joints = [0.0, 0.9, -1.7, 0.0, 0.9, -1.7, 0.0, 0.9, -1.7];
+                obs[row * d + jp.start..row * d + jp.end].copy_from_slice(&joints);
+                for (f, tip) in crate::trifinger::kinematics::fingertip_positions(&joints)
+                    .iter()
+                    .enumerate()
+                {
+                    for axis in 0..3 {
+                        obs[row * d + tp.start + 3 * f + axis] = tip[axis] as f32;
+                    }
                 }
                 obs[row * d + dg.start] = 0.05;
                 obs[row * d + dg.start + 2] = 0.0325;

@@ -13,6 +13,10 @@ pub trait RowSource: Sync {
     fn n_rows(&self) -> usize;
     /// Index of each episode's last transition.
     fn episode_ends(&self) -> Vec<i64>;
+    /// Which copy each episode is, when the data is augmented.
+    fn provenance(&self) -> Option<Vec<super::EpisodeProvenance>> {
+        None
+    }
     /// Fills `out` (a whole number of rows) with observations starting at row `start`.
     fn fill_obs(&self, start: usize, out: &mut [f32]);
     /// Fills `out` with actions starting at row `start`.
@@ -32,6 +36,9 @@ impl RowSource for Dataset {
     }
     fn episode_ends(&self) -> Vec<i64> {
         Dataset::episode_ends(self)
+    }
+    fn provenance(&self) -> Option<Vec<super::EpisodeProvenance>> {
+        Dataset::provenance(self).map(<[_]>::to_vec)
     }
     fn fill_obs(&self, start: usize, out: &mut [f32]) {
         let d = self.obs_dim();
@@ -130,6 +137,10 @@ impl RowSource for Tiled<'_> {
     }
     fn episode_ends(&self) -> Vec<i64> {
         self.starts[1..].iter().map(|&s| s as i64 - 1).collect()
+    }
+    fn provenance(&self) -> Option<Vec<super::EpisodeProvenance>> {
+        let p = self.src.provenance()?;
+        Some(self.episodes.iter().map(|&e| p[e]).collect())
     }
     fn fill_obs(&self, start: usize, out: &mut [f32]) {
         let d = self.src.obs_dim();

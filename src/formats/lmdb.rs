@@ -294,7 +294,7 @@ impl LmdbStore {
             .map_err(|e| StorageError::Other(e.to_string()))?;
         let copy = value.map(Bytes::copy_from_slice);
         if let Some(mapped) = value {
-            super::memory::release_file_pages(mapped);
+            crate::memory::release_file_pages(mapped);
         }
         Ok(copy)
     }

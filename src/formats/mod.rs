@@ -11,7 +11,6 @@
 pub mod atomic;
 pub mod hdf5;
 pub mod lmdb;
-pub mod memory;
 pub mod zarr;
 
 use std::ops::Range;
@@ -104,6 +103,52 @@ pub trait ArrayReader {
     fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()>;
     /// Reads a whole 1-D int64 array.
     fn read_i64_all(&self, name: &str) -> Result<Vec<i64>>;
+    /// The root group's attributes, if the format has them.
+    fn attributes(&self) -> Result<Option<serde_json::Value>> {
+        Ok(None)
+    }
+}
+
+/// The root attribute under which Sift records provenance of augmented data.
+pub const PROVENANCE_ATTRIBUTE: &str = "sift_provenance";
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct ProvenanceAttr {
+    /// Rotation of each episode: 0 raw, 1 = -120 degrees, 2 = -240 degrees.
+    rotation_k: Vec<u8>,
+    /// Raw episode each episode was made from.
+    source_episode: Vec<usize>,
+}
+
+fn provenance_from_attributes(
+    path: &Path,
+    attrs: Option<serde_json::Value>,
+    n_file_episodes: usize,
+    range: Range<usize>,
+) -> Result<Option<Vec<crate::dataset::EpisodeProvenance>>> {
+    let Some(value) = attrs.and_then(|a| a.get(PROVENANCE_ATTRIBUTE).cloned()) else {
+        return Ok(None);
+    };
+    let err = |message: String| SiftError::Array {
+        path: path.to_path_buf(),
+        array: format!(".zattrs/{PROVENANCE_ATTRIBUTE}"),
+        message,
+    };
+    let attr: ProvenanceAttr = serde_json::from_value(value).map_err(|e| err(e.to_string()))?;
+    if attr.rotation_k.len() != n_file_episodes || attr.source_episode.len() != n_file_episodes {
+        return Err(err(format!(
+            "lists {} episodes, the file has {n_file_episodes}",
+            attr.rotation_k.len()
+        )));
+    }
+    Ok(Some(
+        range
+            .map(|e| crate::dataset::EpisodeProvenance {
+                rotation: crate::symmetry::Rotation::new(i64::from(attr.rotation_k[e])),
+                source_episode: attr.source_episode[e],
+            })
+            .collect(),
+    ))
 }
 
 /// Fails if `n` elements of `elem_bytes` each exceed [`MAX_ARRAY_BYTES`].
@@ -132,7 +177,7 @@ fn alloc<T: Clone + Default>(path: &Path, array: &str, n: usize) -> Result<Vec<T
         message: format!("cannot allocate {n} elements"),
     })?;
     drop(probe);
-    Ok(memory::zeroed_vec(n))
+    Ok(crate::memory::zeroed_vec(n))
 }
 
 /// HDF5's format signature, the first 8 bytes of the file.
@@ -371,7 +416,13 @@ pub fn read_with(
         }
     }
 
-    Dataset::new(
+    let provenance = provenance_from_attributes(
+        path,
+        reader.attributes()?,
+        all_episodes.len(),
+        range.clone(),
+    )?;
+    let ds = Dataset::new(
         layout,
         obs,
         actions,
@@ -385,7 +436,11 @@ pub fn read_with(
             first_row,
             partial: range.len() != all_episodes.len(),
         },
-    )
+    )?;
+    match provenance {
+        Some(p) => ds.with_provenance(p),
+        None => Ok(ds),
+    }
 }
 
 /// What to do when the target of a write exists.
@@ -479,6 +534,14 @@ where
     };
     let writer = zarr::ZarrWriter::new(target, store, options.clone());
     writer.write_group()?;
+    if let Some(p) = source.provenance() {
+        let attr = ProvenanceAttr {
+            rotation_k: p.iter().map(|e| e.rotation.k() as u8).collect(),
+            source_episode: p.iter().map(|e| e.source_episode).collect(),
+        };
+        let attrs = serde_json::json!({ PROVENANCE_ATTRIBUTE: attr });
+        writer.write_group_attributes(&attrs)?;
+    }
     use zarr::Dtype;
     let obs = writer.create_array("observations", n, d, Dtype::F32, chunk_rows)?;
     writer.write_chunks::<f32>(&obs, |start, buf| source.fill_obs(start, buf), &tick)?;

@@ -226,6 +226,20 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ArrayReader for ZarrReader<S> 
         })
     }
 
+    fn attributes(&self) -> Result<Option<serde_json::Value>> {
+        let key = StoreKey::new(".zattrs").map_err(|e| self.array_err(".zattrs", e))?;
+        match self
+            .storage
+            .get(&key)
+            .map_err(|e| self.array_err(".zattrs", e))?
+        {
+            None => Ok(None),
+            Some(bytes) => serde_json::from_slice(&bytes)
+                .map(Some)
+                .map_err(|e| self.array_err(".zattrs", format!("invalid JSON: {e}"))),
+        }
+    }
+
     fn read_i64_all(&self, name: &str) -> Result<Vec<i64>> {
         let header = self.header(name)?;
         self.check_dtype(name, &header, &["<i8", "int64"])?;
@@ -342,6 +356,15 @@ impl<S: ?Sized + ReadableStorageTraits + WritableStorageTraits + 'static> ZarrWr
         let key = StoreKey::new(".zgroup").map_err(|e| self.err(e))?;
         self.storage
             .set(&key, b"{\n    \"zarr_format\": 2\n}".to_vec().into())
+            .map_err(|e| self.err(e))
+    }
+
+    /// Writes the root `.zattrs`.
+    pub fn write_group_attributes(&self, attrs: &serde_json::Value) -> Result<()> {
+        let key = StoreKey::new(".zattrs").map_err(|e| self.err(e))?;
+        let bytes = serde_json::to_vec(attrs).map_err(|e| self.err(e))?;
+        self.storage
+            .set(&key, bytes.into())
             .map_err(|e| self.err(e))
     }
 

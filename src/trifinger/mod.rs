@@ -1,6 +1,7 @@
 //! TriFinger task geometry: constants, reward and success (TRIFINGER.md section 5).
 
 pub mod keypoints;
+pub mod kinematics;
 pub mod reward;
 
 /// Half the side of the cube (m); also the height of a push goal above the table.

@@ -1,0 +1,81 @@
+//! `sift augment`: the dataset plus its -120 and -240 degree copies, in the v1 format.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+
+use sift::dataset::RowSource;
+use sift::formats::{self, Overwrite, WriteOptions};
+use sift::symmetry::Augmented;
+
+use super::DatasetArgs;
+
+/// Arguments of `sift augment`.
+#[derive(Debug, Args)]
+pub struct AugmentArgs {
+    #[command(flatten)]
+    data: DatasetArgs,
+    /// Target `.zarr` (v1: Zarr v2 in LMDB).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace the target if it exists (atomically).
+    #[arg(long)]
+    force: bool,
+    /// Labels of the source; each copy inherits its episode's label in a sidecar beside the
+    /// target. The sidecar beside the source is used if present.
+    #[arg(long)]
+    labels: Option<PathBuf>,
+}
+
+/// Runs `sift augment`.
+pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
+    let ds = args.data.load()?;
+    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
+    if let Some(l) = &labels {
+        l.for_dataset(&ds)?;
+    }
+    let overwrite = if args.force {
+        Overwrite::Replace
+    } else {
+        Overwrite::Refuse
+    };
+    // Streams: each chunk is rotated as the writer asks for it, never the whole x3 in memory.
+    let augmented = Augmented::new(&ds);
+    let bar = super::bench::progress_bar("augmenting");
+    formats::write_v1(
+        &augmented,
+        &args.out,
+        &WriteOptions::default(),
+        overwrite,
+        &|done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            Ok(())
+        },
+    )?;
+    bar.finish_and_clear();
+    if let (Some(l), Some(provenance)) = (labels, augmented.provenance()) {
+        let first = ds.origin().first_episode;
+        let episodes: Vec<usize> = provenance
+            .iter()
+            .map(|p| first + p.source_episode)
+            .collect();
+        let lens: Vec<usize> = provenance
+            .iter()
+            .map(|p| ds.episodes()[p.source_episode].len)
+            .collect();
+        let sidecar = formats::labels_sidecar(&args.out);
+        formats::write_text(&sidecar, &l.to_csv_subset(&episodes, &lens), overwrite)?;
+        eprintln!("wrote {}", sidecar.display());
+    }
+    eprintln!(
+        "wrote {}: {} episodes ({} raw x 3: raw, -120, -240), {} transitions",
+        args.out.display(),
+        3 * ds.n_episodes(),
+        ds.n_episodes(),
+        augmented.n_rows()
+    );
+    Ok(ExitCode::SUCCESS)
+}
