@@ -257,3 +257,30 @@ fn provenance_survives_writing_and_partial_loads() {
     assert_eq!(in_memory.observations(), all.observations());
     assert_eq!(in_memory.actions(), all.actions());
 }
+
+#[test]
+fn the_symmetry_figure_is_drawn_from_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fig.svg");
+    let run = common::sift(&[
+        "figure",
+        "symmetry",
+        common::sample().to_str().unwrap(),
+        "--episode",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    // One cube path and three fingertip paths per copy.
+    assert_eq!(svg.matches("<polyline").count(), 12);
+    for label in ["raw copy", "-120 copy", "-240 copy"] {
+        assert!(svg.contains(label));
+    }
+}

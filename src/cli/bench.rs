@@ -19,6 +19,8 @@ pub enum BenchCommand {
     Tile(TileArgs),
     /// Load every array of a dataset in full (default clip) and report throughput and peak RSS.
     Load(LoadArgs),
+    /// Time the x3 symmetry augmentation of a loaded dataset, excluding IO.
+    Augment(LoadArgs),
 }
 
 /// Arguments of `sift bench tile`.
@@ -71,6 +73,19 @@ struct TileReport {
     raw_bytes: usize,
     gb_per_s: f64,
     out_bytes: u64,
+}
+
+#[derive(Serialize)]
+struct AugmentReport {
+    n_transitions_in: usize,
+    out_bytes: usize,
+    /// Rotating every output row into reused chunk buffers, as the streaming writer does.
+    streaming_seconds: f64,
+    streaming_gb_per_s: f64,
+    /// Materialising the whole x3 dataset in memory (`symmetry::augment`), allocation included.
+    in_memory_seconds: f64,
+    in_memory_gb_per_s: f64,
+    threads: usize,
 }
 
 #[derive(Serialize)]
@@ -157,6 +172,40 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
                 rss_ratio: peak.map(|p| p as f64 / bytes as f64),
                 n_transitions: ds.n_transitions(),
                 obs_dim: ds.obs_dim(),
+                threads: rayon::current_num_threads(),
+            };
+            outln!("{}", serde_json::to_string(&report)?);
+        }
+        BenchCommand::Augment(args) => {
+            use rayon::prelude::*;
+            let ds = formats::read(&args.dataset, &ReadOptions::default())?;
+            let augmented = sift::symmetry::Augmented::new(&ds);
+            let n = augmented.n_rows();
+            let d = ds.obs_dim();
+            let out_bytes = n * (d + 9 + 1) * 4 + n;
+            let chunk_rows = 16384;
+            let t0 = Instant::now();
+            (0..n.div_ceil(chunk_rows)).into_par_iter().for_each_init(
+                || (vec![0f32; chunk_rows * d], vec![0f32; chunk_rows * 9]),
+                |(obs, act), c| {
+                    let start = c * chunk_rows;
+                    let rows = (start + chunk_rows).min(n) - start;
+                    augmented.fill_obs(start, &mut obs[..rows * d]);
+                    augmented.fill_actions(start, &mut act[..rows * 9]);
+                },
+            );
+            let streaming_seconds = t0.elapsed().as_secs_f64();
+            let t0 = Instant::now();
+            let full = augmented.to_dataset()?;
+            let in_memory_seconds = t0.elapsed().as_secs_f64();
+            drop(full);
+            let report = AugmentReport {
+                n_transitions_in: ds.n_transitions(),
+                out_bytes,
+                streaming_seconds,
+                streaming_gb_per_s: out_bytes as f64 / streaming_seconds / 1e9,
+                in_memory_seconds,
+                in_memory_gb_per_s: out_bytes as f64 / in_memory_seconds / 1e9,
                 threads: rayon::current_num_threads(),
             };
             outln!("{}", serde_json::to_string(&report)?);

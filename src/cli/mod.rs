@@ -12,6 +12,7 @@ macro_rules! outln {
 mod augment;
 mod bench;
 mod convert;
+mod figure;
 mod inspect;
 mod validate;
 
@@ -43,6 +44,9 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Write the dataset followed by its -120 and -240 degree rotated copies (v1 format).
     Augment(augment::AugmentArgs),
+    /// Figures for the documents, generated from data.
+    #[command(subcommand)]
+    Figure(figure::FigureCommand),
     /// Benchmarks: tile a dataset to full scale, time a full load.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -140,6 +144,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Convert(args)) => convert::run(&args),
         Some(Command::Augment(args)) => augment::run(&args),
         Some(Command::Bench(cmd)) => bench::run(&cmd),
+        Some(Command::Figure(cmd)) => figure::run(&cmd),
         None => {
             let sample = sample_path();
             if !sample.exists() {
