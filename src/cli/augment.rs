@@ -47,7 +47,7 @@ pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
     formats::write_v1(
         &augmented,
         &args.out,
-        &WriteOptions::default(),
+        &WriteOptions::like_source(ds.origin()),
         overwrite,
         &|done, total| {
             bar.set_length(total as u64);

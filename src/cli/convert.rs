@@ -43,7 +43,7 @@ pub fn run(args: &ConvertArgs) -> Result<ExitCode> {
     formats::write_v1(
         &ds,
         &args.out,
-        &WriteOptions::default(),
+        &WriteOptions::like_source(ds.origin()),
         overwrite,
         &|done, total| {
             bar.set_length(total as u64);

@@ -61,6 +61,8 @@ pub struct Origin {
     pub first_row: usize,
     /// Whether only a range of the file's episodes was loaded.
     pub partial: bool,
+    /// Rows per chunk of the source's observations, where the format chunks by rows.
+    pub chunk_rows: Option<usize>,
 }
 
 impl Origin {
@@ -72,6 +74,7 @@ impl Origin {
             first_episode: 0,
             first_row: 0,
             partial: false,
+            chunk_rows: None,
         }
     }
 }

@@ -103,6 +103,10 @@ pub trait ArrayReader {
     fn read_bool_rows(&self, name: &str, rows: Range<usize>, out: &mut [bool]) -> Result<()>;
     /// Reads a whole 1-D int64 array.
     fn read_i64_all(&self, name: &str) -> Result<Vec<i64>>;
+    /// Rows per chunk of an array, if the format chunks by rows.
+    fn chunk_rows(&self, _name: &str) -> Result<Option<usize>> {
+        Ok(None)
+    }
     /// The root group's attributes, if the format has them.
     fn attributes(&self) -> Result<Option<serde_json::Value>> {
         Ok(None)
@@ -435,6 +439,7 @@ pub fn read_with(
             first_episode: range.start,
             first_row,
             partial: range.len() != all_episodes.len(),
+            chunk_rows: reader.chunk_rows("observations")?,
         },
     )?;
     match provenance {

@@ -226,6 +226,14 @@ impl<S: ?Sized + ReadableStorageTraits + 'static> ArrayReader for ZarrReader<S> 
         })
     }
 
+    fn chunk_rows(&self, name: &str) -> Result<Option<usize>> {
+        Ok(self
+            .header(name)?
+            .chunks
+            .first()
+            .and_then(|&c| usize::try_from(c).ok()))
+    }
+
     fn attributes(&self) -> Result<Option<serde_json::Value>> {
         let key = StoreKey::new(".zattrs").map_err(|e| self.array_err(".zattrs", e))?;
         match self
@@ -268,6 +276,18 @@ pub struct WriteOptions {
     pub clevel: u8,
     /// Blosc byte shuffle.
     pub shuffle: bool,
+}
+
+impl WriteOptions {
+    /// The defaults, with the row chunking of the dataset's source file where it had one
+    /// (HDF5 chunks are not rows, so RRC22 sources get the v1 default).
+    pub fn like_source(origin: &crate::dataset::Origin) -> Self {
+        let mut options = WriteOptions::default();
+        if let Some(rows) = origin.chunk_rows.filter(|&r| r > 0) {
+            options.chunk_rows = rows;
+        }
+        options
+    }
 }
 
 impl Default for WriteOptions {
