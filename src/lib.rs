@@ -9,6 +9,7 @@ pub mod dataset;
 pub mod error;
 pub mod formats;
 pub mod memory;
+pub mod nn;
 pub mod symmetry;
 pub mod trifinger;
 

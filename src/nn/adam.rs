@@ -1,0 +1,98 @@
+//! Adam, as PyTorch's `torch.optim.Adam` (L2 `weight_decay` added to the gradient, which is what
+//! the paper's code used) or, with `decoupled`, as `AdamW`.
+
+use super::mlp::Mlp;
+
+/// Optimiser settings.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f32,
+    /// First-moment decay.
+    pub beta1: f32,
+    /// Second-moment decay.
+    pub beta2: f32,
+    /// Denominator guard.
+    pub eps: f32,
+    /// Weight decay.
+    pub weight_decay: f32,
+    /// `false`: L2 penalty in the gradient (PyTorch `Adam`); `true`: decoupled (`AdamW`).
+    pub decoupled: bool,
+}
+
+impl AdamConfig {
+    /// PyTorch's defaults with this learning rate and L2 weight decay.
+    pub fn new(lr: f32, weight_decay: f32) -> Self {
+        AdamConfig {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay,
+            decoupled: false,
+        }
+    }
+}
+
+/// Adam's state for one network.
+#[derive(Debug, Clone)]
+pub struct Adam {
+    config: AdamConfig,
+    step: i32,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+}
+
+impl Adam {
+    /// Fresh state (zero moments) for `net`'s parameters.
+    pub fn new(config: AdamConfig, net: &mut Mlp) -> Self {
+        let sizes: Vec<usize> = net
+            .params_and_grads()
+            .iter()
+            .map(|(p, _)| p.len())
+            .collect();
+        Adam {
+            config,
+            step: 0,
+            m: sizes.iter().map(|&n| vec![0.0; n]).collect(),
+            v: sizes.iter().map(|&n| vec![0.0; n]).collect(),
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &AdamConfig {
+        &self.config
+    }
+
+    /// Applies one update from the gradients stored in `net`.
+    pub fn step(&mut self, net: &mut Mlp) {
+        self.step += 1;
+        let c = self.config;
+        let bias1 = 1.0 - c.beta1.powi(self.step);
+        let bias2 = 1.0 - c.beta2.powi(self.step);
+        let step_size = c.lr / bias1;
+        let inv_sqrt_bias2 = 1.0 / bias2.sqrt();
+        for ((param, grad), (m, v)) in net
+            .params_and_grads()
+            .into_iter()
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+        {
+            for (((p, &g), mi), vi) in param
+                .iter_mut()
+                .zip(grad)
+                .zip(m.iter_mut())
+                .zip(v.iter_mut())
+            {
+                let g = if c.decoupled {
+                    *p -= c.lr * c.weight_decay * *p;
+                    g
+                } else {
+                    g + c.weight_decay * *p
+                };
+                *mi = c.beta1 * *mi + (1.0 - c.beta1) * g;
+                *vi = c.beta2 * *vi + (1.0 - c.beta2) * g * g;
+                *p -= step_size * *mi / (vi.sqrt() * inv_sqrt_bias2 + c.eps);
+            }
+        }
+    }
+}

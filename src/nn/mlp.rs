@@ -1,0 +1,556 @@
+//! A sequential network of Linear, BatchNorm1d, ReLU and Tanh layers with hand-written backward
+//! passes, trained on mini-batches of row-major `f32` matrices.
+//!
+//! Buffers for activations and gradients are allocated once for the largest batch seen and reused,
+//! so a training step allocates nothing. Conventions follow PyTorch so that weights and results
+//! can be compared: `Linear.weight` is (out x in), `y = x W^T + b`; BatchNorm1d uses the biased
+//! batch variance to normalise, the unbiased one for the running estimate, momentum 0.1, eps 1e-5.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::gemm::matmul;
+
+/// Training (batch statistics, caches for backward) or evaluation (running statistics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Use batch statistics and update the running ones.
+    Train,
+    /// Use the running statistics.
+    Eval,
+}
+
+/// One layer of the architecture, as saved beside the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum LayerSpec {
+    /// `y = x W^T + b`.
+    Linear {
+        /// Input width.
+        in_dim: usize,
+        /// Output width.
+        out_dim: usize,
+    },
+    /// Batch normalisation over the batch dimension.
+    BatchNorm {
+        /// Width.
+        dim: usize,
+    },
+    /// `max(x, 0)`.
+    Relu,
+    /// `scale * tanh(x)`.
+    Tanh {
+        /// Output scale (for example the torque limit 0.397).
+        scale: f32,
+    },
+}
+
+/// The architecture of a network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MlpSpec {
+    /// The layers in order.
+    pub layers: Vec<LayerSpec>,
+}
+
+impl MlpSpec {
+    /// `input -> hidden... -> output`, each hidden layer Linear + BatchNorm + ReLU, the output
+    /// layer Linear, then an optional `scale * tanh`.
+    pub fn mlp(input: usize, hidden: &[usize], output: usize, tanh_scale: Option<f32>) -> Self {
+        let mut layers = Vec::new();
+        let mut width = input;
+        for &h in hidden {
+            layers.push(LayerSpec::Linear {
+                in_dim: width,
+                out_dim: h,
+            });
+            layers.push(LayerSpec::BatchNorm { dim: h });
+            layers.push(LayerSpec::Relu);
+            width = h;
+        }
+        layers.push(LayerSpec::Linear {
+            in_dim: width,
+            out_dim: output,
+        });
+        if let Some(scale) = tanh_scale {
+            layers.push(LayerSpec::Tanh { scale });
+        }
+        MlpSpec { layers }
+    }
+
+    /// Input width (of the first layer that has one).
+    pub fn input_dim(&self) -> usize {
+        self.layers
+            .iter()
+            .find_map(|l| match l {
+                LayerSpec::Linear { in_dim, .. } => Some(*in_dim),
+                LayerSpec::BatchNorm { dim } => Some(*dim),
+                _ => None,
+            })
+            .unwrap_or(0)
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        let mut width = self.input_dim();
+        for l in &self.layers {
+            match l {
+                LayerSpec::Linear { out_dim, .. } => width = *out_dim,
+                LayerSpec::BatchNorm { dim } => width = *dim,
+                _ => {}
+            }
+        }
+        width
+    }
+
+    /// Multiply-adds of one sample's forward pass.
+    pub fn forward_macs(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|l| match l {
+                LayerSpec::Linear { in_dim, out_dim } => in_dim * out_dim,
+                _ => 0,
+            })
+            .sum()
+    }
+}
+
+/// Parameters and state of one layer.
+#[derive(Debug, Clone)]
+pub(crate) enum Layer {
+    Linear {
+        in_dim: usize,
+        out_dim: usize,
+        weight: Vec<f32>,
+        bias: Vec<f32>,
+        grad_weight: Vec<f32>,
+        grad_bias: Vec<f32>,
+    },
+    BatchNorm {
+        dim: usize,
+        gamma: Vec<f32>,
+        beta: Vec<f32>,
+        running_mean: Vec<f32>,
+        running_var: Vec<f32>,
+        grad_gamma: Vec<f32>,
+        grad_beta: Vec<f32>,
+        /// Per-feature 1 / sqrt(var + eps) of the last training batch.
+        inv_std: Vec<f32>,
+        /// The normalised input of the last training batch (batch x dim).
+        xhat: Vec<f32>,
+    },
+    Relu,
+    Tanh {
+        scale: f32,
+    },
+}
+
+/// BatchNorm1d's momentum for the running statistics.
+pub const BN_MOMENTUM: f32 = 0.1;
+/// BatchNorm1d's epsilon.
+pub const BN_EPS: f32 = 1e-5;
+
+/// A sequential network.
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    spec: MlpSpec,
+    pub(crate) layers: Vec<Layer>,
+    /// Output of each layer; `acts[0]` is the input.
+    acts: Vec<Vec<f32>>,
+    widths: Vec<usize>,
+    /// Ping-pong gradient buffers.
+    grad_a: Vec<f32>,
+    grad_b: Vec<f32>,
+    batch: usize,
+}
+
+fn uniform(rng: &mut ChaCha8Rng, n: usize, bound: f32) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+}
+
+impl Mlp {
+    /// A freshly initialised network: PyTorch's default `Linear` initialisation,
+    /// U(-1/sqrt(in), 1/sqrt(in)) for weights and biases, drawn from a ChaCha8 stream of `seed`.
+    pub fn new(spec: &MlpSpec, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut widths = vec![spec.input_dim()];
+        let layers = spec
+            .layers
+            .iter()
+            .map(|l| {
+                let width = *widths.last().unwrap_or(&0);
+                match *l {
+                    LayerSpec::Linear { in_dim, out_dim } => {
+                        widths.push(out_dim);
+                        let bound = 1.0 / (in_dim.max(1) as f32).sqrt();
+                        Layer::Linear {
+                            in_dim,
+                            out_dim,
+                            weight: uniform(&mut rng, in_dim * out_dim, bound),
+                            bias: uniform(&mut rng, out_dim, bound),
+                            grad_weight: vec![0.0; in_dim * out_dim],
+                            grad_bias: vec![0.0; out_dim],
+                        }
+                    }
+                    LayerSpec::BatchNorm { dim } => {
+                        widths.push(dim);
+                        Layer::BatchNorm {
+                            dim,
+                            gamma: vec![1.0; dim],
+                            beta: vec![0.0; dim],
+                            running_mean: vec![0.0; dim],
+                            running_var: vec![1.0; dim],
+                            grad_gamma: vec![0.0; dim],
+                            grad_beta: vec![0.0; dim],
+                            inv_std: vec![0.0; dim],
+                            xhat: Vec::new(),
+                        }
+                    }
+                    LayerSpec::Relu => {
+                        widths.push(width);
+                        Layer::Relu
+                    }
+                    LayerSpec::Tanh { scale } => {
+                        widths.push(width);
+                        Layer::Tanh { scale }
+                    }
+                }
+            })
+            .collect();
+        Mlp {
+            spec: spec.clone(),
+            layers,
+            acts: vec![Vec::new(); widths.len()],
+            widths,
+            grad_a: Vec::new(),
+            grad_b: Vec::new(),
+            batch: 0,
+        }
+    }
+
+    /// The architecture.
+    pub fn spec(&self) -> &MlpSpec {
+        &self.spec
+    }
+
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.widths[0]
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        *self.widths.last().unwrap_or(&0)
+    }
+
+    fn ensure_batch(&mut self, batch: usize) {
+        if self.acts[0].len() < batch * self.widths[0] {
+            for (a, w) in self.acts.iter_mut().zip(&self.widths) {
+                a.resize(batch * w, 0.0);
+            }
+            let max_w = self.widths.iter().copied().max().unwrap_or(0);
+            self.grad_a.resize(batch * max_w, 0.0);
+            self.grad_b.resize(batch * max_w, 0.0);
+        }
+    }
+
+    /// Runs the network on `batch` rows of `x` (batch x input) and returns the output rows.
+    pub fn forward(&mut self, x: &[f32], batch: usize, mode: Mode) -> &[f32] {
+        self.ensure_batch(batch);
+        self.batch = batch;
+        let n_in = batch * self.widths[0];
+        self.acts[0][..n_in].copy_from_slice(&x[..n_in]);
+        for i in 0..self.layers.len() {
+            let (before, after) = self.acts.split_at_mut(i + 1);
+            let input = &before[i][..batch * self.widths[i]];
+            let output = &mut after[0][..batch * self.widths[i + 1]];
+            forward_layer(&mut self.layers[i], input, output, batch, mode);
+        }
+        let last = self.widths.len() - 1;
+        &self.acts[last][..batch * self.widths[last]]
+    }
+
+    /// Back-propagates `grad_output` (batch x output) of the last training forward pass, setting
+    /// every parameter's gradient; returns the gradient with respect to the input.
+    pub fn backward(&mut self, grad_output: &[f32]) -> &[f32] {
+        let batch = self.batch;
+        let out_len = batch * self.output_dim();
+        self.grad_a[..out_len].copy_from_slice(&grad_output[..out_len]);
+        for i in (0..self.layers.len()).rev() {
+            let (w_in, w_out) = (self.widths[i], self.widths[i + 1]);
+            let g_out = &self.grad_a[..batch * w_out];
+            let g_in = &mut self.grad_b[..batch * w_in];
+            backward_layer(
+                &mut self.layers[i],
+                &self.acts[i][..batch * w_in],
+                &self.acts[i + 1][..batch * w_out],
+                g_out,
+                g_in,
+                batch,
+            );
+            std::mem::swap(&mut self.grad_a, &mut self.grad_b);
+        }
+        &self.grad_a[..batch * self.widths[0]]
+    }
+
+    /// Every trainable parameter with its gradient, in a fixed order.
+    pub fn params_and_grads(&mut self) -> Vec<(&mut [f32], &[f32])> {
+        let mut out = Vec::new();
+        for layer in &mut self.layers {
+            match layer {
+                Layer::Linear {
+                    weight,
+                    bias,
+                    grad_weight,
+                    grad_bias,
+                    ..
+                } => {
+                    out.push((weight.as_mut_slice(), grad_weight.as_slice()));
+                    out.push((bias.as_mut_slice(), grad_bias.as_slice()));
+                }
+                Layer::BatchNorm {
+                    gamma,
+                    beta,
+                    grad_gamma,
+                    grad_beta,
+                    ..
+                } => {
+                    out.push((gamma.as_mut_slice(), grad_gamma.as_slice()));
+                    out.push((beta.as_mut_slice(), grad_beta.as_slice()));
+                }
+                Layer::Relu | Layer::Tanh { .. } => {}
+            }
+        }
+        out
+    }
+
+    /// Every tensor of the network by name (parameters and running statistics), for saving.
+    pub fn named_tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
+        let mut out = Vec::new();
+        for (i, layer) in self.layers.iter().enumerate() {
+            match layer {
+                Layer::Linear {
+                    in_dim,
+                    out_dim,
+                    weight,
+                    bias,
+                    ..
+                } => {
+                    out.push((format!("{i}.weight"), vec![*out_dim, *in_dim], &weight[..]));
+                    out.push((format!("{i}.bias"), vec![*out_dim], &bias[..]));
+                }
+                Layer::BatchNorm {
+                    dim,
+                    gamma,
+                    beta,
+                    running_mean,
+                    running_var,
+                    ..
+                } => {
+                    out.push((format!("{i}.weight"), vec![*dim], &gamma[..]));
+                    out.push((format!("{i}.bias"), vec![*dim], &beta[..]));
+                    out.push((format!("{i}.running_mean"), vec![*dim], &running_mean[..]));
+                    out.push((format!("{i}.running_var"), vec![*dim], &running_var[..]));
+                }
+                Layer::Relu | Layer::Tanh { .. } => {}
+            }
+        }
+        out
+    }
+
+    /// Mutable access to a named tensor (for loading).
+    pub(crate) fn tensor_mut(&mut self, name: &str) -> Option<&mut Vec<f32>> {
+        let (index, field) = name.split_once('.')?;
+        let index: usize = index.parse().ok()?;
+        match (self.layers.get_mut(index)?, field) {
+            (Layer::Linear { weight, .. }, "weight") => Some(weight),
+            (Layer::Linear { bias, .. }, "bias") => Some(bias),
+            (Layer::BatchNorm { gamma, .. }, "weight") => Some(gamma),
+            (Layer::BatchNorm { beta, .. }, "bias") => Some(beta),
+            (Layer::BatchNorm { running_mean, .. }, "running_mean") => Some(running_mean),
+            (Layer::BatchNorm { running_var, .. }, "running_var") => Some(running_var),
+            _ => None,
+        }
+    }
+}
+
+/// Adds `bias` to every row of `out`.
+fn add_bias(out: &mut [f32], bias: &[f32]) {
+    for row in out.chunks_exact_mut(bias.len()) {
+        for (o, b) in row.iter_mut().zip(bias) {
+            *o += b;
+        }
+    }
+}
+
+fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: usize, mode: Mode) {
+    match layer {
+        Layer::Linear {
+            in_dim,
+            out_dim,
+            weight,
+            bias,
+            ..
+        } => {
+            matmul(
+                output, input, false, weight, true, batch, *out_dim, *in_dim, false,
+            );
+            add_bias(output, bias);
+        }
+        Layer::BatchNorm {
+            dim,
+            gamma,
+            beta,
+            running_mean,
+            running_var,
+            inv_std,
+            xhat,
+            ..
+        } => {
+            let d = *dim;
+            match mode {
+                Mode::Eval => {
+                    let scale: Vec<f32> = (0..d)
+                        .map(|j| gamma[j] / (running_var[j] + BN_EPS).sqrt())
+                        .collect();
+                    for (o, x) in output.chunks_exact_mut(d).zip(input.chunks_exact(d)) {
+                        for j in 0..d {
+                            o[j] = (x[j] - running_mean[j]) * scale[j] + beta[j];
+                        }
+                    }
+                }
+                Mode::Train => {
+                    // Column statistics in f64 accumulators for accuracy at batch 1024.
+                    let mut sum = vec![0.0f64; d];
+                    let mut sum_sq = vec![0.0f64; d];
+                    for x in input.chunks_exact(d) {
+                        for j in 0..d {
+                            let v = f64::from(x[j]);
+                            sum[j] += v;
+                            sum_sq[j] += v * v;
+                        }
+                    }
+                    let n = batch as f64;
+                    let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
+                    for j in 0..d {
+                        let m = sum[j] / n;
+                        let var = (sum_sq[j] / n - m * m).max(0.0);
+                        inv_std[j] = (1.0 / (var + f64::from(BN_EPS)).sqrt()) as f32;
+                        let unbiased = if batch > 1 { var * n / (n - 1.0) } else { var };
+                        running_mean[j] =
+                            (1.0 - BN_MOMENTUM) * running_mean[j] + BN_MOMENTUM * m as f32;
+                        running_var[j] =
+                            (1.0 - BN_MOMENTUM) * running_var[j] + BN_MOMENTUM * unbiased as f32;
+                    }
+                    xhat.resize(batch * d, 0.0);
+                    for ((o, h), x) in output
+                        .chunks_exact_mut(d)
+                        .zip(xhat.chunks_exact_mut(d))
+                        .zip(input.chunks_exact(d))
+                    {
+                        for j in 0..d {
+                            let v = (x[j] - mean[j]) * inv_std[j];
+                            h[j] = v;
+                            o[j] = v * gamma[j] + beta[j];
+                        }
+                    }
+                }
+            }
+        }
+        Layer::Relu => {
+            for (o, x) in output.iter_mut().zip(input) {
+                *o = x.max(0.0);
+            }
+        }
+        Layer::Tanh { scale } => {
+            for (o, x) in output.iter_mut().zip(input) {
+                *o = *scale * x.tanh();
+            }
+        }
+    }
+}
+
+fn backward_layer(
+    layer: &mut Layer,
+    input: &[f32],
+    output: &[f32],
+    g_out: &[f32],
+    g_in: &mut [f32],
+    batch: usize,
+) {
+    match layer {
+        Layer::Linear {
+            in_dim,
+            out_dim,
+            weight,
+            grad_weight,
+            grad_bias,
+            ..
+        } => {
+            // dW (out x in) = g^T (out x batch) * x (batch x in)
+            matmul(
+                grad_weight,
+                g_out,
+                true,
+                input,
+                false,
+                *out_dim,
+                *in_dim,
+                batch,
+                false,
+            );
+            grad_bias.fill(0.0);
+            for row in g_out.chunks_exact(*out_dim) {
+                for (gb, g) in grad_bias.iter_mut().zip(row) {
+                    *gb += g;
+                }
+            }
+            // dx (batch x in) = g (batch x out) * W (out x in)
+            matmul(
+                g_in, g_out, false, weight, false, batch, *in_dim, *out_dim, false,
+            );
+        }
+        Layer::BatchNorm {
+            dim,
+            gamma,
+            grad_gamma,
+            grad_beta,
+            inv_std,
+            xhat,
+            ..
+        } => {
+            let d = *dim;
+            grad_gamma.fill(0.0);
+            grad_beta.fill(0.0);
+            for (g, h) in g_out.chunks_exact(d).zip(xhat.chunks_exact(d)) {
+                for j in 0..d {
+                    grad_beta[j] += g[j];
+                    grad_gamma[j] += g[j] * h[j];
+                }
+            }
+            // dx = gamma * inv_std / N * (N g - sum(g) - xhat * sum(g * xhat))
+            let n = batch as f32;
+            let k: Vec<f32> = (0..d).map(|j| gamma[j] * inv_std[j] / n).collect();
+            for ((gi, g), h) in g_in
+                .chunks_exact_mut(d)
+                .zip(g_out.chunks_exact(d))
+                .zip(xhat.chunks_exact(d))
+            {
+                for j in 0..d {
+                    gi[j] = k[j] * (n * g[j] - grad_beta[j] - h[j] * grad_gamma[j]);
+                }
+            }
+        }
+        Layer::Relu => {
+            for ((gi, g), o) in g_in.iter_mut().zip(g_out).zip(output) {
+                *gi = if *o > 0.0 { *g } else { 0.0 };
+            }
+        }
+        Layer::Tanh { scale } => {
+            for ((gi, g), o) in g_in.iter_mut().zip(g_out).zip(output) {
+                let t = o / *scale;
+                *gi = g * *scale * (1.0 - t * t);
+            }
+        }
+    }
+}

@@ -1,0 +1,96 @@
+//! A small, fast MLP engine: Linear, BatchNorm1d, ReLU, Tanh; softmax cross-entropy and MSE;
+//! Adam. f32, mini-batches of row-major matrices, GEMMs on all cores (the `gemm` crate over
+//! rayon), seeded initialisation. Knows nothing of robots.
+//!
+//! Why not a framework: measured on this machine for a 139-256-256-1 MLP at batch 1024, PyTorch
+//! 2.15 CPU ran 260 steps/s, burn 0.22 108-136 (13 minutes to build), candle 0.11 21-62; the
+//! networks Sift needs are plain MLPs, and a hand-written engine keeps every step allocation-free
+//! and bit-reproducible. See `docs/PERFORMANCE.md` for this engine's figures.
+//!
+//! Weights are saved as safetensors (PyTorch's tensor names: `<layer>.weight`, `<layer>.bias`,
+//! `<layer>.running_mean`, `<layer>.running_var`) with the architecture as JSON in the metadata.
+
+pub mod adam;
+pub(crate) mod gemm;
+pub mod loss;
+pub mod mlp;
+
+use std::collections::HashMap;
+
+pub use adam::{Adam, AdamConfig};
+pub use mlp::{LayerSpec, Mlp, MlpSpec, Mode};
+
+use crate::error::{Result, SiftError};
+
+/// The metadata key holding the architecture JSON inside a safetensors file.
+pub const SPEC_METADATA_KEY: &str = "sift_mlp_spec";
+
+fn nn_err(message: impl std::fmt::Display) -> SiftError {
+    SiftError::InvalidArgument(format!("network weights: {message}"))
+}
+
+/// Serialises a network's tensors and architecture to safetensors bytes.
+pub fn to_safetensors(net: &Mlp) -> Result<Vec<u8>> {
+    let tensors = net.named_tensors();
+    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+        .into_iter()
+        .map(|(name, shape, data)| {
+            (
+                name,
+                shape,
+                data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            )
+        })
+        .collect();
+    let views = bytes
+        .iter()
+        .map(|(name, shape, data)| {
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), data)
+                .map(|view| (name.clone(), view))
+                .map_err(nn_err)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let spec = serde_json::to_string(net.spec()).map_err(nn_err)?;
+    let metadata = HashMap::from([(SPEC_METADATA_KEY.to_string(), spec)]);
+    safetensors::serialize(views, Some(metadata)).map_err(nn_err)
+}
+
+/// Rebuilds a network from safetensors bytes written by [`to_safetensors`].
+pub fn from_safetensors(bytes: &[u8]) -> Result<Mlp> {
+    let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes).map_err(nn_err)?;
+    let spec_json = metadata
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(SPEC_METADATA_KEY))
+        .ok_or_else(|| nn_err(format!("no '{SPEC_METADATA_KEY}' in the metadata")))?;
+    let spec: MlpSpec = serde_json::from_str(spec_json).map_err(nn_err)?;
+    let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(nn_err)?;
+    let mut net = Mlp::new(&spec, 0);
+    let names: Vec<(String, Vec<usize>)> = net
+        .named_tensors()
+        .into_iter()
+        .map(|(n, s, _)| (n, s))
+        .collect();
+    for (name, shape) in names {
+        let view = tensors
+            .tensor(&name)
+            .map_err(|e| nn_err(format!("{name}: {e}")))?;
+        if view.dtype() != safetensors::Dtype::F32 || view.shape() != shape.as_slice() {
+            return Err(nn_err(format!(
+                "{name}: {:?} {:?}, expected F32 {shape:?}",
+                view.dtype(),
+                view.shape()
+            )));
+        }
+        let target = net
+            .tensor_mut(&name)
+            .ok_or_else(|| nn_err(format!("{name}: no such tensor")))?;
+        for (t, b) in target.iter_mut().zip(view.data().chunks_exact(4)) {
+            *t = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+    }
+    Ok(net)
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,229 @@
+//! Finite-difference gradient checks of every layer and loss, determinism, save/load.
+
+use super::loss::{mse, softmax_cross_entropy};
+use super::*;
+
+/// A deterministic pseudo-random vector in [-1, 1).
+fn data(n: usize, seed: u32) -> Vec<f32> {
+    let mut x = seed.wrapping_mul(2_654_435_761).wrapping_add(12345);
+    (0..n)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            (x as f32 / u32::MAX as f32) * 2.0 - 1.0
+        })
+        .collect()
+}
+
+enum Loss {
+    Mse(Vec<f32>),
+    CrossEntropy(Vec<u8>),
+}
+
+fn loss_and_grad(net: &mut Mlp, x: &[f32], batch: usize, loss: &Loss) -> (f64, Vec<f32>) {
+    let out = net.forward(x, batch, Mode::Train).to_vec();
+    let mut g = vec![0.0; out.len()];
+    let l = match loss {
+        Loss::Mse(t) => mse(&out, t, &mut g),
+        Loss::CrossEntropy(labels) => softmax_cross_entropy(&out, labels, net.output_dim(), &mut g),
+    };
+    (f64::from(l), g)
+}
+
+/// Compares the analytic gradients of every parameter and of the input with central
+/// differences of the loss.
+fn gradient_check(spec: MlpSpec, batch: usize, loss: Loss) {
+    let mut net = Mlp::new(&spec, 7);
+    let x = data(batch * spec.input_dim(), 3);
+    let (_, g) = loss_and_grad(&mut net, &x, batch, &loss);
+    let grad_x = net.backward(&g).to_vec();
+    let analytic: Vec<Vec<f32>> = net
+        .params_and_grads()
+        .iter()
+        .map(|(_, g)| g.to_vec())
+        .collect();
+    let h = 1e-3f32;
+    let mut worst = 0.0f64;
+    let mut check = |what: String, a: f32, plus: f64, minus: f64| {
+        let numeric = (plus - minus) / (2.0 * f64::from(h));
+        // The 2e-3 floor is the f32 noise of a central difference with h = 1e-3 on a loss of
+        // order 1 (about 3e-5 absolute), so tiny gradients are compared absolutely.
+        let err = (f64::from(a) - numeric).abs() / (2e-3 + numeric.abs().max(f64::from(a).abs()));
+        if err > 2e-2 {
+            eprintln!("{what}: analytic {a}, numeric {numeric}");
+        }
+        worst = worst.max(err);
+    };
+    for (p, grads) in analytic.iter().enumerate() {
+        for i in (0..grads.len()).step_by((grads.len() / 17).max(1)) {
+            let probe = |delta: f32| {
+                let mut n = net.clone();
+                n.params_and_grads()[p].0[i] += delta;
+                loss_and_grad(&mut n, &x, batch, &loss).0
+            };
+            let (plus, minus) = (probe(h), probe(-h));
+            check(format!("param {p}[{i}]"), grads[i], plus, minus);
+        }
+    }
+    for i in (0..x.len()).step_by((x.len() / 23).max(1)) {
+        let probe = |delta: f32| {
+            let mut xp = x.clone();
+            xp[i] += delta;
+            loss_and_grad(&mut net.clone(), &xp, batch, &loss).0
+        };
+        let (plus, minus) = (probe(h), probe(-h));
+        check(format!("input[{i}]"), grad_x[i], plus, minus);
+    }
+    assert!(worst < 2e-2, "worst relative gradient error {worst}");
+}
+
+#[test]
+fn linear_with_mse() {
+    let spec = MlpSpec {
+        layers: vec![LayerSpec::Linear {
+            in_dim: 5,
+            out_dim: 3,
+        }],
+    };
+    gradient_check(spec, 4, Loss::Mse(data(12, 9)));
+}
+
+#[test]
+fn relu_and_tanh() {
+    let spec = MlpSpec {
+        layers: vec![
+            LayerSpec::Linear {
+                in_dim: 6,
+                out_dim: 8,
+            },
+            LayerSpec::Relu,
+            LayerSpec::Linear {
+                in_dim: 8,
+                out_dim: 3,
+            },
+            LayerSpec::Tanh { scale: 0.397 },
+        ],
+    };
+    gradient_check(
+        spec,
+        5,
+        Loss::Mse(data(15, 4).iter().map(|v| v * 0.3).collect()),
+    );
+}
+
+#[test]
+fn batch_norm_in_training_mode() {
+    let spec = MlpSpec {
+        layers: vec![
+            LayerSpec::Linear {
+                in_dim: 4,
+                out_dim: 6,
+            },
+            LayerSpec::BatchNorm { dim: 6 },
+            LayerSpec::Linear {
+                in_dim: 6,
+                out_dim: 2,
+            },
+        ],
+    };
+    gradient_check(spec, 8, Loss::Mse(data(16, 5)));
+}
+
+#[test]
+fn the_full_stack_with_cross_entropy() {
+    let spec = MlpSpec::mlp(7, &[12, 10], 2, None);
+    gradient_check(spec, 9, Loss::CrossEntropy(vec![0, 1, 1, 0, 1, 0, 0, 1, 1]));
+}
+
+#[test]
+fn cross_entropy_is_stable_for_large_logits() {
+    let logits = [1000.0f32, -1000.0, -500.0, 500.0];
+    let mut g = [0.0; 4];
+    let loss = softmax_cross_entropy(&logits, &[0, 1], 2, &mut g);
+    assert!(loss.is_finite() && loss.abs() < 1e-6);
+    assert!(g.iter().all(|v| v.is_finite()));
+    let loss = softmax_cross_entropy(&logits, &[1, 0], 2, &mut g);
+    assert!((loss - 1500.0).abs() < 1e-2, "{loss}");
+}
+
+#[test]
+fn eval_mode_uses_running_statistics() {
+    let spec = MlpSpec {
+        layers: vec![LayerSpec::BatchNorm { dim: 3 }],
+    };
+    let mut net = Mlp::new(&spec, 1);
+    let x = [1.0, 2.0, 3.0, 3.0, 4.0, 5.0];
+    net.forward(&x, 2, Mode::Train);
+    // Running mean moved 10% of the way to the batch mean (2, 3, 4).
+    let eval = net.forward(&[2.0, 3.0, 4.0], 1, Mode::Eval).to_vec();
+    let rm = [0.2f32, 0.3, 0.4];
+    // Unbiased batch variance is 2; running var = 0.9 + 0.2 = 1.1.
+    for j in 0..3 {
+        let expected = ([2.0f32, 3.0, 4.0][j] - rm[j]) / (1.1f32 + 1e-5).sqrt();
+        assert!((eval[j] - expected).abs() < 1e-5);
+    }
+}
+
+fn train_a_few_steps(seed: u64) -> Vec<u8> {
+    let spec = MlpSpec::mlp(11, &[32, 16], 2, None);
+    let mut net = Mlp::new(&spec, seed);
+    let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
+    let batch = 64;
+    let x = data(batch * 11, 1);
+    let labels: Vec<u8> = (0..batch).map(|i| u8::from(x[i * 11] > 0.0)).collect();
+    let mut g = vec![0.0; batch * 2];
+    for _ in 0..20 {
+        let out = net.forward(&x, batch, Mode::Train).to_vec();
+        softmax_cross_entropy(&out, &labels, 2, &mut g);
+        net.backward(&g);
+        adam.step(&mut net);
+    }
+    to_safetensors(&net).unwrap()
+}
+
+#[test]
+fn a_seeded_training_run_is_bit_identical() {
+    assert_eq!(train_a_few_steps(42), train_a_few_steps(42));
+    assert_ne!(train_a_few_steps(42), train_a_few_steps(43));
+}
+
+#[test]
+fn training_reduces_the_loss() {
+    let spec = MlpSpec::mlp(11, &[32, 16], 2, None);
+    let mut net = Mlp::new(&spec, 5);
+    let mut adam = Adam::new(AdamConfig::new(1e-2, 0.0), &mut net);
+    let batch = 128;
+    let x = data(batch * 11, 2);
+    let labels: Vec<u8> = (0..batch)
+        .map(|i| u8::from(x[i * 11] * x[i * 11 + 1] > 0.0))
+        .collect();
+    let mut g = vec![0.0; batch * 2];
+    let mut first = 0.0;
+    let mut last = 0.0;
+    for step in 0..300 {
+        let out = net.forward(&x, batch, Mode::Train).to_vec();
+        last = softmax_cross_entropy(&out, &labels, 2, &mut g);
+        if step == 0 {
+            first = last;
+        }
+        net.backward(&g);
+        adam.step(&mut net);
+    }
+    assert!(last < 0.2 * first, "{first} -> {last}");
+}
+
+#[test]
+fn weights_round_trip_through_safetensors() {
+    let spec = MlpSpec::mlp(9, &[16, 8], 4, Some(0.397));
+    let mut net = Mlp::new(&spec, 11);
+    let x = data(3 * 9, 8);
+    net.forward(&x, 3, Mode::Train);
+    let bytes = to_safetensors(&net).unwrap();
+    let mut back = from_safetensors(&bytes).unwrap();
+    assert_eq!(back.spec(), net.spec());
+    let a = net.forward(&x, 3, Mode::Eval).to_vec();
+    let b = back.forward(&x, 3, Mode::Eval).to_vec();
+    assert_eq!(a, b);
+    assert!(from_safetensors(&bytes[..bytes.len() / 2]).is_err());
+}
