@@ -21,6 +21,121 @@ pub enum BenchCommand {
     Load(LoadArgs),
     /// Time the x3 symmetry augmentation of a loaded dataset, excluding IO.
     Augment(LoadArgs),
+    /// Training and inference samples/s of the filter's classifier and the BC network.
+    Nn(NnArgs),
+}
+
+/// Arguments of `sift bench nn`.
+#[derive(Debug, Args)]
+pub struct NnArgs {
+    /// Mini-batch size.
+    #[arg(long, default_value_t = 1024)]
+    batch: usize,
+    /// Observation width (139 = lift, 97 = push).
+    #[arg(long, default_value_t = 139)]
+    obs_dim: usize,
+    /// Seconds to run each measurement.
+    #[arg(long, default_value_t = 3.0)]
+    seconds: f64,
+}
+
+#[derive(Serialize)]
+struct NnReport {
+    net: &'static str,
+    batch: usize,
+    train_steps_per_s: f64,
+    train_samples_per_s: f64,
+    infer_samples_per_s: f64,
+    forward_macs_per_sample: usize,
+    threads: usize,
+}
+
+/// Repeats `step` for about `seconds` after 3 warm-up calls; returns calls per second.
+fn rate(seconds: f64, mut step: impl FnMut()) -> f64 {
+    for _ in 0..3 {
+        step();
+    }
+    let t0 = Instant::now();
+    let mut n = 0u64;
+    while t0.elapsed().as_secs_f64() < seconds {
+        step();
+        n += 1;
+    }
+    n as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
+    use sift::nn::{Adam, AdamConfig, ConcatNet, Mlp, MlpSpec, Mode, loss};
+    let b = args.batch;
+    let d = args.obs_dim;
+    let pseudo = |n: usize, k: u32| -> Vec<f32> {
+        (0..n)
+            .map(|i| (((i as u32).wrapping_mul(2_654_435_761) ^ k) % 2000) as f32 / 1000.0 - 1.0)
+            .collect()
+    };
+    let x = pseudo(b * d, 1);
+    let side = pseudo(b * 9, 2);
+    let labels: Vec<u8> = (0..b).map(|i| (i % 2) as u8).collect();
+    let targets: Vec<f32> = pseudo(b * 9, 3).iter().map(|v| v * 0.3).collect();
+    let threads = rayon::current_num_threads();
+    let mut reports = Vec::new();
+
+    // The filter's classifier: state encoder 512-512-256-128-18, action concatenated,
+    // predictor 128-128-2, BatchNorm + ReLU, softmax cross-entropy, Adam(1e-3, wd 3e-3).
+    let encoder = MlpSpec::mlp(d, &[512, 512, 256, 128], 18, None);
+    let predictor = MlpSpec::mlp(18 + 9, &[128, 128], 2, None);
+    let mut net = ConcatNet::new(&encoder, 9, &predictor, 0);
+    let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
+    let mut g = vec![0.0; b * 2];
+    let train = rate(args.seconds, || {
+        let out = net.forward(&x, &side, b, Mode::Train).to_vec();
+        loss::softmax_cross_entropy(&out, &labels, 2, &mut g);
+        net.backward(&g);
+        adam.step(&mut net);
+    });
+    let infer = rate(args.seconds, || {
+        net.forward(&x, &side, b, Mode::Eval);
+    });
+    reports.push(NnReport {
+        net: "classifier",
+        batch: b,
+        train_steps_per_s: train,
+        train_samples_per_s: train * b as f64,
+        infer_samples_per_s: infer * b as f64,
+        forward_macs_per_sample: net.forward_macs(),
+        threads,
+    });
+
+    // The BC network: obs -> 512-512-256-128 -> 9, tanh x 0.397, MSE.
+    for (name, spec) in [
+        ("bc", MlpSpec::mlp(d, &[512, 512, 256, 128], 9, Some(0.397))),
+        ("mlp-139-256-256-1", MlpSpec::mlp(d, &[256, 256], 1, None)),
+    ] {
+        let out_dim = spec.output_dim();
+        let t = &targets[..b * out_dim];
+        let mut net = Mlp::new(&spec, 0).without_input_grad();
+        let mut adam = Adam::new(AdamConfig::new(1e-3, 0.0), &mut net);
+        let mut g = vec![0.0; b * out_dim];
+        let train = rate(args.seconds, || {
+            let out = net.forward(&x, b, Mode::Train).to_vec();
+            loss::mse(&out, t, &mut g);
+            net.backward(&g);
+            adam.step(&mut net);
+        });
+        let infer = rate(args.seconds, || {
+            net.forward(&x, b, Mode::Eval);
+        });
+        reports.push(NnReport {
+            net: name,
+            batch: b,
+            train_steps_per_s: train,
+            train_samples_per_s: train * b as f64,
+            infer_samples_per_s: infer * b as f64,
+            forward_macs_per_sample: spec.forward_macs(),
+            threads,
+        });
+    }
+    reports
 }
 
 /// Arguments of `sift bench tile`.
@@ -175,6 +290,11 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
                 threads: rayon::current_num_threads(),
             };
             outln!("{}", serde_json::to_string(&report)?);
+        }
+        BenchCommand::Nn(args) => {
+            for report in bench_nn(args) {
+                outln!("{}", serde_json::to_string(&report)?);
+            }
         }
         BenchCommand::Augment(args) => {
             use rayon::prelude::*;

@@ -1,7 +1,7 @@
 //! Adam, as PyTorch's `torch.optim.Adam` (L2 `weight_decay` added to the gradient, which is what
 //! the paper's code used) or, with `decoupled`, as `AdamW`.
 
-use super::mlp::Mlp;
+use super::Params;
 
 /// Optimiser settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -45,7 +45,7 @@ pub struct Adam {
 
 impl Adam {
     /// Fresh state (zero moments) for `net`'s parameters.
-    pub fn new(config: AdamConfig, net: &mut Mlp) -> Self {
+    pub fn new(config: AdamConfig, net: &mut impl Params) -> Self {
         let sizes: Vec<usize> = net
             .params_and_grads()
             .iter()
@@ -65,7 +65,7 @@ impl Adam {
     }
 
     /// Applies one update from the gradients stored in `net`.
-    pub fn step(&mut self, net: &mut Mlp) {
+    pub fn step(&mut self, net: &mut impl Params) {
         self.step += 1;
         let c = self.config;
         let bias1 = 1.0 - c.beta1.powi(self.step);

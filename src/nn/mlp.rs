@@ -162,6 +162,8 @@ pub struct Mlp {
     grad_a: Vec<f32>,
     grad_b: Vec<f32>,
     batch: usize,
+    /// Whether `backward` computes the gradient with respect to the input (off saves a GEMM).
+    input_grad: bool,
 }
 
 fn uniform(rng: &mut ChaCha8Rng, n: usize, bound: f32) -> Vec<f32> {
@@ -225,7 +227,15 @@ impl Mlp {
             grad_a: Vec::new(),
             grad_b: Vec::new(),
             batch: 0,
+            input_grad: true,
         }
+    }
+
+    /// Skips the gradient with respect to the input in `backward` (a network whose input is
+    /// data, not another network's output, does not need it).
+    pub fn without_input_grad(mut self) -> Self {
+        self.input_grad = false;
+        self
     }
 
     /// The architecture.
@@ -271,7 +281,8 @@ impl Mlp {
     }
 
     /// Back-propagates `grad_output` (batch x output) of the last training forward pass, setting
-    /// every parameter's gradient; returns the gradient with respect to the input.
+    /// every parameter's gradient; returns the gradient with respect to the input (stale when
+    /// [`Mlp::without_input_grad`] was asked for).
     pub fn backward(&mut self, grad_output: &[f32]) -> &[f32] {
         let batch = self.batch;
         let out_len = batch * self.output_dim();
@@ -287,6 +298,7 @@ impl Mlp {
                 g_out,
                 g_in,
                 batch,
+                i == 0 && !self.input_grad,
             );
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
         }
@@ -374,16 +386,55 @@ impl Mlp {
     }
 }
 
-/// Adds `bias` to every row of `out`.
-fn add_bias(out: &mut [f32], bias: &[f32]) {
+/// Rows per parallel task of the element-wise passes (1024 x 512 floats split in 8).
+const ROWS_PER_TASK: usize = 128;
+
+/// Copies `bias` into every row of `out` (the GEMM then accumulates onto it).
+fn fill_bias(out: &mut [f32], bias: &[f32]) {
     for row in out.chunks_exact_mut(bias.len()) {
-        for (o, b) in row.iter_mut().zip(bias) {
-            *o += b;
-        }
+        row.copy_from_slice(bias);
     }
 }
 
+/// Per-column mean and biased variance of a (rows x d) matrix, two-pass in f32 per half and
+/// combined (Chan's formula), in parallel over the halves.
+fn column_moments(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
+    let rows = x.len() / d.max(1);
+    let moments = |part: &[f32]| -> (f32, Vec<f32>, Vec<f32>) {
+        let n = (part.len() / d.max(1)) as f32;
+        let mut mean = vec![0.0f32; d];
+        for row in part.chunks_exact(d) {
+            for (m, v) in mean.iter_mut().zip(row) {
+                *m += v;
+            }
+        }
+        for m in &mut mean {
+            *m /= n.max(1.0);
+        }
+        let mut m2 = vec![0.0f32; d];
+        for row in part.chunks_exact(d) {
+            for ((s, v), m) in m2.iter_mut().zip(row).zip(&mean) {
+                let e = v - m;
+                *s += e * e;
+            }
+        }
+        (n, mean, m2)
+    };
+    let half = rows / 2 * d;
+    let ((na, ma, sa), (nb, mb, sb)) = rayon::join(|| moments(&x[..half]), || moments(&x[half..]));
+    let n = na + nb;
+    let mut mean = vec![0.0f32; d];
+    let mut var = vec![0.0f32; d];
+    for j in 0..d {
+        let delta = mb[j] - ma[j];
+        mean[j] = ma[j] + delta * nb / n;
+        var[j] = (sa[j] + sb[j] + delta * delta * na * nb / n) / n;
+    }
+    (mean, var)
+}
+
 fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: usize, mode: Mode) {
+    use rayon::prelude::*;
     match layer {
         Layer::Linear {
             in_dim,
@@ -392,10 +443,10 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
             bias,
             ..
         } => {
+            fill_bias(output, bias);
             matmul(
-                output, input, false, weight, true, batch, *out_dim, *in_dim, false,
+                output, input, false, weight, true, batch, *out_dim, *in_dim, true,
             );
-            add_bias(output, bias);
         }
         Layer::BatchNorm {
             dim,
@@ -410,61 +461,87 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
             let d = *dim;
             match mode {
                 Mode::Eval => {
-                    let scale: Vec<f32> = (0..d)
-                        .map(|j| gamma[j] / (running_var[j] + BN_EPS).sqrt())
+                    let scale: Vec<f32> = gamma
+                        .iter()
+                        .zip(running_var.iter())
+                        .map(|(g, v)| g / (v + BN_EPS).sqrt())
                         .collect();
-                    for (o, x) in output.chunks_exact_mut(d).zip(input.chunks_exact(d)) {
-                        for j in 0..d {
-                            o[j] = (x[j] - running_mean[j]) * scale[j] + beta[j];
-                        }
-                    }
+                    let shift: Vec<f32> = beta
+                        .iter()
+                        .zip(running_mean.iter().zip(&scale))
+                        .map(|(b, (m, s))| b - m * s)
+                        .collect();
+                    output
+                        .par_chunks_mut(ROWS_PER_TASK * d)
+                        .zip(input.par_chunks(ROWS_PER_TASK * d))
+                        .for_each(|(o, x)| {
+                            for (orow, xrow) in o.chunks_exact_mut(d).zip(x.chunks_exact(d)) {
+                                for (((o, x), s), t) in
+                                    orow.iter_mut().zip(xrow).zip(&scale).zip(&shift)
+                                {
+                                    *o = x * s + t;
+                                }
+                            }
+                        });
                 }
                 Mode::Train => {
-                    // Column statistics in f64 accumulators for accuracy at batch 1024.
-                    let mut sum = vec![0.0f64; d];
-                    let mut sum_sq = vec![0.0f64; d];
-                    for x in input.chunks_exact(d) {
-                        for j in 0..d {
-                            let v = f64::from(x[j]);
-                            sum[j] += v;
-                            sum_sq[j] += v * v;
-                        }
-                    }
-                    let n = batch as f64;
-                    let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
+                    let (mean, var) = column_moments(input, d);
+                    let n = batch as f32;
                     for j in 0..d {
-                        let m = sum[j] / n;
-                        let var = (sum_sq[j] / n - m * m).max(0.0);
-                        inv_std[j] = (1.0 / (var + f64::from(BN_EPS)).sqrt()) as f32;
-                        let unbiased = if batch > 1 { var * n / (n - 1.0) } else { var };
+                        inv_std[j] = 1.0 / (var[j] + BN_EPS).sqrt();
+                        let unbiased = if batch > 1 {
+                            var[j] * n / (n - 1.0)
+                        } else {
+                            var[j]
+                        };
                         running_mean[j] =
-                            (1.0 - BN_MOMENTUM) * running_mean[j] + BN_MOMENTUM * m as f32;
+                            (1.0 - BN_MOMENTUM) * running_mean[j] + BN_MOMENTUM * mean[j];
                         running_var[j] =
-                            (1.0 - BN_MOMENTUM) * running_var[j] + BN_MOMENTUM * unbiased as f32;
+                            (1.0 - BN_MOMENTUM) * running_var[j] + BN_MOMENTUM * unbiased;
                     }
                     xhat.resize(batch * d, 0.0);
-                    for ((o, h), x) in output
-                        .chunks_exact_mut(d)
-                        .zip(xhat.chunks_exact_mut(d))
-                        .zip(input.chunks_exact(d))
-                    {
-                        for j in 0..d {
-                            let v = (x[j] - mean[j]) * inv_std[j];
-                            h[j] = v;
-                            o[j] = v * gamma[j] + beta[j];
-                        }
-                    }
+                    let (inv_std, gamma, beta) = (&*inv_std, &*gamma, &*beta);
+                    output
+                        .par_chunks_mut(ROWS_PER_TASK * d)
+                        .zip(xhat.par_chunks_mut(ROWS_PER_TASK * d))
+                        .zip(input.par_chunks(ROWS_PER_TASK * d))
+                        .for_each(|((o, h), x)| {
+                            for ((orow, hrow), xrow) in o
+                                .chunks_exact_mut(d)
+                                .zip(h.chunks_exact_mut(d))
+                                .zip(x.chunks_exact(d))
+                            {
+                                for (((((o, h), x), m), s), (g, b)) in orow
+                                    .iter_mut()
+                                    .zip(hrow.iter_mut())
+                                    .zip(xrow)
+                                    .zip(&mean)
+                                    .zip(inv_std)
+                                    .zip(gamma.iter().zip(beta))
+                                {
+                                    let v = (x - m) * s;
+                                    *h = v;
+                                    *o = v * g + b;
+                                }
+                            }
+                        });
                 }
             }
         }
         Layer::Relu => {
-            for (o, x) in output.iter_mut().zip(input) {
-                *o = x.max(0.0);
-            }
+            output
+                .par_chunks_mut(1 << 16)
+                .zip(input.par_chunks(1 << 16))
+                .for_each(|(o, x)| {
+                    for (o, x) in o.iter_mut().zip(x) {
+                        *o = x.max(0.0);
+                    }
+                });
         }
         Layer::Tanh { scale } => {
+            let scale = *scale;
             for (o, x) in output.iter_mut().zip(input) {
-                *o = *scale * x.tanh();
+                *o = scale * x.tanh();
             }
         }
     }
@@ -477,6 +554,7 @@ fn backward_layer(
     g_out: &[f32],
     g_in: &mut [f32],
     batch: usize,
+    skip_input_grad: bool,
 ) {
     match layer {
         Layer::Linear {
@@ -505,6 +583,9 @@ fn backward_layer(
                     *gb += g;
                 }
             }
+            if skip_input_grad {
+                return;
+            }
             // dx (batch x in) = g (batch x out) * W (out x in)
             matmul(
                 g_in, g_out, false, weight, false, batch, *in_dim, *out_dim, false,
@@ -519,32 +600,61 @@ fn backward_layer(
             xhat,
             ..
         } => {
+            use rayon::prelude::*;
             let d = *dim;
             grad_gamma.fill(0.0);
             grad_beta.fill(0.0);
             for (g, h) in g_out.chunks_exact(d).zip(xhat.chunks_exact(d)) {
-                for j in 0..d {
-                    grad_beta[j] += g[j];
-                    grad_gamma[j] += g[j] * h[j];
+                for (((gb, gg), g), h) in grad_beta
+                    .iter_mut()
+                    .zip(grad_gamma.iter_mut())
+                    .zip(g)
+                    .zip(h)
+                {
+                    *gb += g;
+                    *gg += g * h;
                 }
             }
             // dx = gamma * inv_std / N * (N g - sum(g) - xhat * sum(g * xhat))
             let n = batch as f32;
-            let k: Vec<f32> = (0..d).map(|j| gamma[j] * inv_std[j] / n).collect();
-            for ((gi, g), h) in g_in
-                .chunks_exact_mut(d)
-                .zip(g_out.chunks_exact(d))
-                .zip(xhat.chunks_exact(d))
-            {
-                for j in 0..d {
-                    gi[j] = k[j] * (n * g[j] - grad_beta[j] - h[j] * grad_gamma[j]);
-                }
-            }
+            let k: Vec<f32> = gamma
+                .iter()
+                .zip(inv_std.iter())
+                .map(|(g, s)| g * s / n)
+                .collect();
+            let (sum_g, sum_gh) = (&*grad_beta, &*grad_gamma);
+            g_in.par_chunks_mut(ROWS_PER_TASK * d)
+                .zip(g_out.par_chunks(ROWS_PER_TASK * d))
+                .zip(xhat.par_chunks(ROWS_PER_TASK * d))
+                .for_each(|((gi, g), h)| {
+                    for ((girow, grow), hrow) in gi
+                        .chunks_exact_mut(d)
+                        .zip(g.chunks_exact(d))
+                        .zip(h.chunks_exact(d))
+                    {
+                        for (((((gi, g), h), k), sg), sgh) in girow
+                            .iter_mut()
+                            .zip(grow)
+                            .zip(hrow)
+                            .zip(&k)
+                            .zip(sum_g)
+                            .zip(sum_gh)
+                        {
+                            *gi = k * (n * g - sg - h * sgh);
+                        }
+                    }
+                });
         }
         Layer::Relu => {
-            for ((gi, g), o) in g_in.iter_mut().zip(g_out).zip(output) {
-                *gi = if *o > 0.0 { *g } else { 0.0 };
-            }
+            use rayon::prelude::*;
+            g_in.par_chunks_mut(1 << 16)
+                .zip(g_out.par_chunks(1 << 16))
+                .zip(output.par_chunks(1 << 16))
+                .for_each(|((gi, g), o)| {
+                    for ((gi, g), o) in gi.iter_mut().zip(g).zip(o) {
+                        *gi = if *o > 0.0 { *g } else { 0.0 };
+                    }
+                });
         }
         Layer::Tanh { scale } => {
             for ((gi, g), o) in g_in.iter_mut().zip(g_out).zip(output) {

@@ -11,6 +11,7 @@
 //! `<layer>.running_mean`, `<layer>.running_var`) with the architecture as JSON in the metadata.
 
 pub mod adam;
+pub mod concat;
 pub(crate) mod gemm;
 pub mod loss;
 pub mod mlp;
@@ -18,9 +19,22 @@ pub mod mlp;
 use std::collections::HashMap;
 
 pub use adam::{Adam, AdamConfig};
+pub use concat::ConcatNet;
 pub use mlp::{LayerSpec, Mlp, MlpSpec, Mode};
 
 use crate::error::{Result, SiftError};
+
+/// Anything with trainable parameters, for the optimiser.
+pub trait Params {
+    /// Every trainable parameter with its gradient, in a fixed order.
+    fn params_and_grads(&mut self) -> Vec<(&mut [f32], &[f32])>;
+}
+
+impl Params for Mlp {
+    fn params_and_grads(&mut self) -> Vec<(&mut [f32], &[f32])> {
+        Mlp::params_and_grads(self)
+    }
+}
 
 /// The metadata key holding the architecture JSON inside a safetensors file.
 pub const SPEC_METADATA_KEY: &str = "sift_mlp_spec";

@@ -227,3 +227,48 @@ fn weights_round_trip_through_safetensors() {
     assert_eq!(a, b);
     assert!(from_safetensors(&bytes[..bytes.len() / 2]).is_err());
 }
+
+#[test]
+fn the_concatenated_network_passes_its_gradient_check() {
+    let encoder = MlpSpec::mlp(6, &[10], 4, None);
+    let predictor = MlpSpec::mlp(4 + 3, &[8], 2, None);
+    // Seed chosen so that no pre-activation sits within the finite-difference step of a ReLU kink
+    // (seed 21 has one, where a central difference is not a derivative).
+    let mut net = ConcatNet::new(&encoder, 3, &predictor, 22);
+    let batch = 6;
+    let x = data(batch * 6, 1);
+    let side = data(batch * 3, 2);
+    let labels: Vec<u8> = (0..batch as u8).map(|i| i % 2).collect();
+    let loss = |n: &mut ConcatNet, x: &[f32], side: &[f32]| {
+        let out = n.forward(x, side, batch, Mode::Train).to_vec();
+        let mut g = vec![0.0; out.len()];
+        let l = softmax_cross_entropy(&out, &labels, 2, &mut g);
+        (f64::from(l), g)
+    };
+    let (_, g) = loss(&mut net, &x, &side);
+    net.backward(&g);
+    let analytic: Vec<Vec<f32>> = net
+        .params_and_grads()
+        .iter()
+        .map(|(_, g)| g.to_vec())
+        .collect();
+    let h = 1e-3f32;
+    let mut worst = 0.0f64;
+    for (p, grads) in analytic.iter().enumerate() {
+        for i in (0..grads.len()).step_by((grads.len() / 7).max(1)) {
+            let probe = |delta: f32| {
+                let mut n = net.clone();
+                n.params_and_grads()[p].0[i] += delta;
+                loss(&mut n, &x, &side).0
+            };
+            let numeric = (probe(h) - probe(-h)) / (2.0 * f64::from(h));
+            let a = f64::from(grads[i]);
+            let err = (a - numeric).abs() / (2e-3 + numeric.abs().max(a.abs()));
+            if err > 2e-2 {
+                eprintln!("param {p}[{i}]: analytic {a}, numeric {numeric}");
+            }
+            worst = worst.max(err);
+        }
+    }
+    assert!(worst < 2e-2, "worst relative gradient error {worst}");
+}

@@ -1,0 +1,98 @@
+//! Two networks joined by a concatenation: `predictor([encoder(x), side])`.
+//!
+//! The shape of the paper's classifier (a state encoder, then the action concatenated to the
+//! encoding, then a predictor), kept generic: the engine knows nothing of states or actions.
+
+use super::Params;
+use super::mlp::{Mlp, MlpSpec, Mode};
+
+/// `predictor([encoder(x), side])`.
+#[derive(Debug, Clone)]
+pub struct ConcatNet {
+    encoder: Mlp,
+    predictor: Mlp,
+    side_dim: usize,
+    joined: Vec<f32>,
+    grad_encoding: Vec<f32>,
+}
+
+impl ConcatNet {
+    /// The predictor's input must be the encoder's output plus `side_dim`.
+    pub fn new(encoder: &MlpSpec, side_dim: usize, predictor: &MlpSpec, seed: u64) -> Self {
+        ConcatNet {
+            encoder: Mlp::new(encoder, seed).without_input_grad(),
+            predictor: Mlp::new(predictor, seed.wrapping_add(0x9e37_79b9_7f4a_7c15)),
+            side_dim,
+            joined: Vec::new(),
+            grad_encoding: Vec::new(),
+        }
+    }
+
+    /// The two parts.
+    pub fn parts(&self) -> (&Mlp, &Mlp) {
+        (&self.encoder, &self.predictor)
+    }
+
+    /// Width of `x`.
+    pub fn input_dim(&self) -> usize {
+        self.encoder.input_dim()
+    }
+
+    /// Width of the side input.
+    pub fn side_dim(&self) -> usize {
+        self.side_dim
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.predictor.output_dim()
+    }
+
+    /// Multiply-adds of one sample's forward pass.
+    pub fn forward_macs(&self) -> usize {
+        self.encoder.spec().forward_macs() + self.predictor.spec().forward_macs()
+    }
+
+    /// Runs the network on `batch` rows of `x` (batch x input) and `side` (batch x side_dim).
+    pub fn forward(&mut self, x: &[f32], side: &[f32], batch: usize, mode: Mode) -> &[f32] {
+        let e = self.encoder.output_dim();
+        let s = self.side_dim;
+        let encoding = self.encoder.forward(x, batch, mode);
+        self.joined.resize(batch * (e + s), 0.0);
+        for ((j, enc), sd) in self
+            .joined
+            .chunks_exact_mut(e + s)
+            .zip(encoding.chunks_exact(e))
+            .zip(side.chunks_exact(s))
+        {
+            j[..e].copy_from_slice(enc);
+            j[e..].copy_from_slice(sd);
+        }
+        self.predictor.forward(&self.joined, batch, mode)
+    }
+
+    /// Back-propagates the gradient of the output of the last training forward pass.
+    pub fn backward(&mut self, grad_output: &[f32]) {
+        let e = self.encoder.output_dim();
+        let s = self.side_dim;
+        let g = self.predictor.backward(grad_output);
+        let batch = g.len() / (e + s).max(1);
+        self.grad_encoding.resize(batch * e, 0.0);
+        for (ge, gj) in self
+            .grad_encoding
+            .chunks_exact_mut(e)
+            .zip(g.chunks_exact(e + s))
+        {
+            ge.copy_from_slice(&gj[..e]);
+        }
+        self.encoder.backward(&self.grad_encoding);
+    }
+}
+
+impl Params for ConcatNet {
+    fn params_and_grads(&mut self) -> Vec<(&mut [f32], &[f32])> {
+        let mut out = self.encoder.params_and_grads();
+        out.extend(self.predictor.params_and_grads());
+        out
+    }
+}
