@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 
 use sift::dataset::RowSource;
-use sift::formats::{self, Overwrite, WriteOptions};
+use sift::formats::WriteOptions;
 use sift::symmetry::Augmented;
 
 use super::DatasetArgs;
@@ -36,26 +36,15 @@ pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
     if let Some(l) = &labels {
         l.for_dataset(&ds)?;
     }
-    let overwrite = if args.force {
-        Overwrite::Replace
-    } else {
-        Overwrite::Refuse
-    };
     // Streams: each chunk is rotated as the writer asks for it, never the whole x3 in memory.
     let augmented = Augmented::new(&ds);
-    let bar = super::bench::progress_bar("augmenting");
-    formats::write_v1(
+    super::write_v1_with_bar(
         &augmented,
         &args.out,
         &WriteOptions::like_source(ds.origin()),
-        overwrite,
-        &|done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            Ok(())
-        },
+        args.force,
+        "augmenting",
     )?;
-    bar.finish_and_clear();
     if let (Some(l), Some(provenance)) = (labels, augmented.provenance()) {
         let first = ds.origin().first_episode;
         let episodes: Vec<usize> = provenance
@@ -66,9 +55,7 @@ pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
             .iter()
             .map(|p| ds.episodes()[p.source_episode].len)
             .collect();
-        let sidecar = formats::labels_sidecar(&args.out);
-        formats::write_text(&sidecar, &l.to_csv_subset(&episodes, &lens), overwrite)?;
-        eprintln!("wrote {}", sidecar.display());
+        super::write_labels_beside(&l, &args.out, &episodes, &lens, args.force)?;
     }
     eprintln!(
         "wrote {}: {} episodes ({} raw x 3: raw, -120, -240), {} transitions",

@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use sift::dataset::{RowSource, Tiled};
-use sift::formats::{self, Overwrite, ReadOptions, WriteOptions};
+use sift::formats::{self, ReadOptions, WriteOptions};
 
 /// The benchmarks.
 #[derive(Debug, Subcommand)]
@@ -236,26 +236,15 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
         BenchCommand::Tile(args) => {
             let src = formats::read(&args.src, &ReadOptions::default())?;
             let tiled = Tiled::to_transitions(&src, args.transitions);
-            let overwrite = if args.force {
-                Overwrite::Replace
-            } else {
-                Overwrite::Refuse
-            };
-            let bar = progress_bar("tiling");
             let t0 = Instant::now();
-            formats::write_v1(
+            super::write_v1_with_bar(
                 &tiled,
                 &args.out,
                 &WriteOptions::default(),
-                overwrite,
-                &|done, total| {
-                    bar.set_length(total as u64);
-                    bar.set_position(done as u64);
-                    Ok(())
-                },
+                args.force,
+                "tiling",
             )
             .with_context(|| format!("tiling {} to {}", args.src.display(), args.out.display()))?;
-            bar.finish_and_clear();
             let seconds = t0.elapsed().as_secs_f64();
             let n = tiled.n_rows();
             let raw_bytes = n * (src.obs_dim() + 9 + 1) * 4 + n;

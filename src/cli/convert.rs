@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 
-use sift::formats::{self, Overwrite, WriteOptions};
+use sift::formats::WriteOptions;
 
 use super::DatasetArgs;
 
@@ -34,31 +34,18 @@ pub fn run(args: &ConvertArgs) -> Result<ExitCode> {
     if let Some(l) = &labels {
         l.for_dataset(&ds)?;
     }
-    let overwrite = if args.force {
-        Overwrite::Replace
-    } else {
-        Overwrite::Refuse
-    };
-    let bar = super::bench::progress_bar("writing");
-    formats::write_v1(
+    super::write_v1_with_bar(
         &ds,
         &args.out,
         &WriteOptions::like_source(ds.origin()),
-        overwrite,
-        &|done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            Ok(())
-        },
+        args.force,
+        "writing",
     )?;
-    bar.finish_and_clear();
     if let Some(l) = labels {
         let first = ds.origin().first_episode;
         let episodes: Vec<usize> = (first..first + ds.n_episodes()).collect();
         let lens: Vec<usize> = ds.episodes().iter().map(|e| e.len).collect();
-        let sidecar = formats::labels_sidecar(&args.out);
-        formats::write_text(&sidecar, &l.to_csv_subset(&episodes, &lens), overwrite)?;
-        eprintln!("wrote {}", sidecar.display());
+        super::write_labels_beside(&l, &args.out, &episodes, &lens, args.force)?;
     }
     eprintln!(
         "wrote {}: {} episodes, {} transitions",

@@ -8,7 +8,7 @@ use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
 
 use sift::dataset::{Dataset, FieldName};
-use sift::formats::{self, Overwrite};
+use sift::formats;
 use sift::symmetry::{Rotation, Symmetry};
 use sift::trifinger::ARENA_RADIUS_M;
 use sift::trifinger::kinematics::{BASE_HEIGHT_M, UPPER_OFFSET_M, world_from_finger};
@@ -166,12 +166,11 @@ pub fn run(cmd: &FigureCommand) -> Result<ExitCode> {
                     ds.n_episodes()
                 );
             }
-            let overwrite = if args.force {
-                Overwrite::Replace
-            } else {
-                Overwrite::Refuse
-            };
-            formats::write_text(&args.out, &symmetry_svg(&ds, args.episode), overwrite)?;
+            formats::write_text(
+                &args.out,
+                &symmetry_svg(&ds, args.episode),
+                super::overwrite(args.force),
+            )?;
             eprintln!("wrote {}", args.out.display());
         }
     }

@@ -131,6 +131,51 @@ pub fn labels_for(
     Ok(Some(formats::read_labels(&path)?))
 }
 
+/// `--force` as a write policy.
+pub fn overwrite(force: bool) -> formats::Overwrite {
+    if force {
+        formats::Overwrite::Replace
+    } else {
+        formats::Overwrite::Refuse
+    }
+}
+
+/// Writes a row source in the v1 format with a progress bar on stderr.
+pub fn write_v1_with_bar(
+    source: &dyn sift::dataset::RowSource,
+    out: &Path,
+    options: &formats::WriteOptions,
+    force: bool,
+    message: &'static str,
+) -> Result<()> {
+    let bar = bench::progress_bar(message);
+    formats::write_v1(source, out, options, overwrite(force), &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    Ok(())
+}
+
+/// Writes the labels of `episodes` (file indices, with their lengths) beside `out`.
+pub fn write_labels_beside(
+    labels: &sift::dataset::labels::Labels,
+    out: &Path,
+    episodes: &[usize],
+    lens: &[usize],
+    force: bool,
+) -> Result<()> {
+    let sidecar = formats::labels_sidecar(out);
+    formats::write_text(
+        &sidecar,
+        &labels.to_csv_subset(episodes, lens),
+        overwrite(force),
+    )?;
+    eprintln!("wrote {}", sidecar.display());
+    Ok(())
+}
+
 /// The built-in sample shipped in `assets/`.
 pub fn sample_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample.zarr")

@@ -299,20 +299,23 @@ impl LmdbStore {
         Ok(copy)
     }
 
-    fn set_bytes(&self, key: &str, value: &[u8]) -> Result<(), StorageError> {
+    /// Runs `change` in one committed write transaction, serialised by `write_lock`.
+    fn write(
+        &self,
+        change: impl FnOnce(&Database<RawBytes, RawBytes>, &mut heed::RwTxn<'_>) -> heed::Result<()>,
+    ) -> Result<(), StorageError> {
         let _guard = self
             .write_lock
             .lock()
             .map_err(|_| StorageError::Other("LMDB writer lock poisoned".into()))?;
-        let mut wtxn = self
-            .env
-            .write_txn()
-            .map_err(|e| StorageError::Other(e.to_string()))?;
-        self.db
-            .put(&mut wtxn, key.as_bytes(), value)
-            .map_err(|e| StorageError::Other(e.to_string()))?;
-        wtxn.commit()
-            .map_err(|e| StorageError::Other(e.to_string()))
+        let other = |e: heed::Error| StorageError::Other(e.to_string());
+        let mut wtxn = self.env.write_txn().map_err(other)?;
+        change(&self.db, &mut wtxn).map_err(other)?;
+        wtxn.commit().map_err(other)
+    }
+
+    fn set_bytes(&self, key: &str, value: &[u8]) -> Result<(), StorageError> {
+        self.write(|db, wtxn| db.put(wtxn, key.as_bytes(), value))
     }
 }
 
@@ -363,19 +366,7 @@ impl WritableStorageTraits for LmdbStore {
     }
 
     fn erase(&self, key: &StoreKey) -> Result<(), StorageError> {
-        let _guard = self
-            .write_lock
-            .lock()
-            .map_err(|_| StorageError::Other("LMDB writer lock poisoned".into()))?;
-        let mut wtxn = self
-            .env
-            .write_txn()
-            .map_err(|e| StorageError::Other(e.to_string()))?;
-        self.db
-            .delete(&mut wtxn, key.as_str().as_bytes())
-            .map_err(|e| StorageError::Other(e.to_string()))?;
-        wtxn.commit()
-            .map_err(|e| StorageError::Other(e.to_string()))
+        self.write(|db, wtxn| db.delete(wtxn, key.as_str().as_bytes()).map(|_| ()))
     }
 
     fn supports_set_partial(&self) -> bool {
