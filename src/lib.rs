@@ -7,6 +7,7 @@
 
 pub mod dataset;
 pub mod error;
+pub mod filter;
 pub mod formats;
 pub mod memory;
 pub mod nn;

@@ -13,6 +13,7 @@ mod augment;
 mod bench;
 mod convert;
 mod figure;
+mod filter;
 mod inspect;
 mod validate;
 
@@ -42,6 +43,8 @@ enum Command {
     Validate(validate::ValidateArgs),
     /// Write (a range of episodes of) any dataset in the v1 format, atomically.
     Convert(convert::ConvertArgs),
+    /// Score every episode with the semi-supervised expert classifier (work in progress).
+    Filter(filter::FilterArgs),
     /// Write the dataset followed by its -120 and -240 degree rotated copies (v1 format).
     Augment(augment::AugmentArgs),
     /// Figures for the documents, generated from data.
@@ -188,6 +191,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Validate(args)) => validate::run(&args),
         Some(Command::Convert(args)) => convert::run(&args),
         Some(Command::Augment(args)) => augment::run(&args),
+        Some(Command::Filter(args)) => filter::run(&args),
         Some(Command::Bench(cmd)) => bench::run(&cmd),
         Some(Command::Figure(cmd)) => figure::run(&cmd),
         None => {

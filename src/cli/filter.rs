@@ -1,0 +1,182 @@
+//! `sift filter`: score every episode with the semi-supervised classifier and write RESULT.json.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+
+use sift::filter::{self, FilterConfig, NegativeMix, Progress, SeedRule, Threshold};
+
+use super::DatasetArgs;
+
+/// Which negatives to synthesise.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum NegativesArg {
+    /// Positive state + far random action, or + far action of a not-positive episode.
+    Winners,
+    /// The paper's three kinds (random states included).
+    Paper,
+}
+
+/// Arguments of `sift filter`.
+#[derive(Debug, Args)]
+pub struct FilterArgs {
+    #[command(flatten)]
+    data: DatasetArgs,
+    /// Where to write the result (JSON).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace the result if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Ground-truth labels, to print confusion matrices (the sidecar is used if present).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// theta_conf (default 0.96 push, 0.95 lift).
+    #[arg(long)]
+    theta: Option<f64>,
+    /// Seed positives: the top fraction of episodes by return.
+    #[arg(long, default_value_t = 0.10)]
+    seed_top: f64,
+    /// Seed positives by the winners' reward rule instead of the top fraction.
+    #[arg(long)]
+    seed_reward_rule: bool,
+    /// Kinds of synthetic negatives.
+    #[arg(long, value_enum, default_value = "winners")]
+    negatives: NegativesArg,
+    /// Epochs per turn.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Maximum number of turns.
+    #[arg(long)]
+    max_turns: Option<usize>,
+}
+
+#[derive(Default)]
+struct Confusion {
+    tp: usize,
+    fp: usize,
+    tn: usize,
+    r#fn: usize,
+}
+
+impl Confusion {
+    fn of(selected: &[bool], expert: &[bool]) -> Self {
+        let mut c = Confusion::default();
+        for (&s, &e) in selected.iter().zip(expert) {
+            match (s, e) {
+                (true, true) => c.tp += 1,
+                (true, false) => c.fp += 1,
+                (false, false) => c.tn += 1,
+                (false, true) => c.r#fn += 1,
+            }
+        }
+        c
+    }
+    fn line(&self, name: &str) -> String {
+        let n = (self.tp + self.fp + self.tn + self.r#fn).max(1) as f64;
+        let precision = self.tp as f64 / (self.tp + self.fp).max(1) as f64;
+        let recall = self.tp as f64 / (self.tp + self.r#fn).max(1) as f64;
+        format!(
+            "  {name:<8} selected {:>4}  TP {:>4} FP {:>4} TN {:>4} FN {:>4}  precision {precision:.3} recall {recall:.3} accuracy {:.3}",
+            self.tp + self.fp,
+            self.tp,
+            self.fp,
+            self.tn,
+            self.r#fn,
+            (self.tp + self.tn) as f64 / n
+        )
+    }
+}
+
+/// Runs `sift filter`.
+pub fn run(args: &FilterArgs) -> Result<ExitCode> {
+    let ds = args.data.load()?;
+    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
+    let expert: Option<Vec<bool>> = match &labels {
+        Some(l) => Some(l.for_dataset(&ds)?.iter().map(|r| r.is_expert).collect()),
+        None => None,
+    };
+    let mut config = FilterConfig::for_task(ds.layout().task);
+    config.seed = args.seed;
+    config.seed_rule = if args.seed_reward_rule {
+        SeedRule::reward_rule(ds.layout().task)
+    } else {
+        SeedRule::TopFraction {
+            fraction: args.seed_top,
+        }
+    };
+    config.negatives = match args.negatives {
+        NegativesArg::Winners => NegativeMix::winners(),
+        NegativesArg::Paper => NegativeMix::paper(),
+    };
+    if let Some(theta) = args.theta {
+        config.threshold = Threshold::Fixed { theta };
+    }
+    if let Some(e) = args.epochs {
+        config.epochs = e;
+    }
+    if let Some(t) = args.max_turns {
+        config.max_turns = t;
+    }
+    let bar = super::bench::progress_bar("filter");
+    let cancel = AtomicBool::new(false);
+    let result = filter::run(&ds, &config, &cancel, &mut |p| match p {
+        Progress::Turn { turn, n_positive } => {
+            bar.set_message(format!("turn {turn}: {n_positive} positives"));
+            bar.set_position(0);
+        }
+        Progress::Epoch {
+            epoch,
+            epochs,
+            loss,
+            ..
+        } => {
+            bar.set_length(epochs as u64);
+            bar.set_position(epoch as u64 + 1);
+            bar.set_message(format!("loss {loss:.4}"));
+        }
+        Progress::TurnDone { turn, n_selected } => {
+            bar.println(format!("turn {turn}: {n_selected} episodes selected"));
+        }
+    })?;
+    bar.finish_and_clear();
+    let json = serde_json::to_string_pretty(&result)?;
+    sift::formats::write_text(&args.out, &json, super::overwrite(args.force))?;
+    let n_selected = result.episodes.iter().filter(|e| e.selected).count();
+    outln!(
+        "{}: {} of {} episodes selected at theta_conf {} after {} turns; wrote {}",
+        ds.origin().path.display(),
+        n_selected,
+        ds.n_episodes(),
+        result.theta_conf,
+        result.turns.len(),
+        args.out.display()
+    );
+    if let Some(expert) = expert {
+        let first = ds.origin().first_episode;
+        let as_mask = |indices: &[usize]| {
+            let mut m = vec![false; ds.n_episodes()];
+            for &i in indices {
+                m[i - first] = true;
+            }
+            m
+        };
+        let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
+        outln!("{}", Confusion::of(&selected, &expert).line("sift"));
+        outln!(
+            "{}",
+            Confusion::of(&as_mask(&result.baselines.top10), &expert).line("top10")
+        );
+        outln!(
+            "{}",
+            Confusion::of(&as_mask(&result.baselines.top50), &expert).line("top50")
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

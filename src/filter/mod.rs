@@ -1,0 +1,12 @@
+//! The expert filter (TRIFINGER.md section 7): seed positives, synthetic negatives, a
+//! state-action classifier, per-episode confidence = mean p(expert), a threshold, repeated until
+//! the selection settles.
+//!
+//! Work in progress (issue 4): the paper's and the winners' recipe with a fixed or adaptive
+//! threshold. The run is pure, seeded and cancellable, and reports progress through a callback.
+
+pub mod config;
+pub mod run;
+
+pub use config::{FilterConfig, NegativeMix, SeedRule, Threshold};
+pub use run::{EpisodeScore, FilterResult, Progress, TurnSummary, run};

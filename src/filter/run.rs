@@ -1,0 +1,526 @@
+//! One filter run: turns of (train a fresh classifier on the current positives and synthetic
+//! negatives, score every transition, threshold the episode confidences).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{FilterConfig, SeedRule, Threshold};
+use crate::dataset::Dataset;
+use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
+use crate::dataset::stats::episode_stats;
+use crate::error::{Result, SiftError};
+use crate::nn::{Adam, AdamConfig, ConcatNet, MlpSpec, Mode, loss};
+
+/// What a running filter reports.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Progress {
+    /// A turn starts with this many positive episodes.
+    Turn {
+        /// Turn index from 0.
+        turn: usize,
+        /// Positive episodes.
+        n_positive: usize,
+    },
+    /// An epoch finished.
+    Epoch {
+        /// Turn index.
+        turn: usize,
+        /// Epoch index from 0.
+        epoch: usize,
+        /// Epochs in the turn.
+        epochs: usize,
+        /// Mean training loss of the epoch.
+        loss: f64,
+    },
+    /// A turn finished: its scores and selection.
+    TurnDone {
+        /// Turn index.
+        turn: usize,
+        /// Episodes selected.
+        n_selected: usize,
+    },
+}
+
+/// One turn of the history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TurnSummary {
+    /// Positive episodes the classifier was trained on.
+    pub n_positive: usize,
+    /// Mean training loss of the last epoch.
+    pub loss: f64,
+    /// Episodes whose confidence reached the threshold.
+    pub n_selected: usize,
+}
+
+/// One episode's verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeScore {
+    /// Episode index in the file.
+    pub index: usize,
+    /// Mean over its steps of p(expert).
+    pub confidence: f64,
+    /// Minimum over its steps.
+    pub min: f64,
+    /// 10th percentile over its steps.
+    pub p10: f64,
+    /// Whether the final turn selected it.
+    pub selected: bool,
+}
+
+/// Return baselines, computed alongside.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Baselines {
+    /// The top 10 % of episodes by return (file indices, ascending).
+    pub top10: Vec<usize>,
+    /// The top 50 %.
+    pub top50: Vec<usize>,
+}
+
+/// The outcome of a run (the body of RESULT.json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FilterResult {
+    /// Format version of the result file.
+    pub version: u32,
+    /// The dataset's path.
+    pub dataset: String,
+    /// The settings used.
+    pub config: FilterConfig,
+    /// The seed (also in the config, repeated for readers).
+    pub seed: u64,
+    /// The threshold of the last turn.
+    pub theta_conf: f64,
+    /// One entry per turn.
+    pub turns: Vec<TurnSummary>,
+    /// One entry per episode, in file order.
+    pub episodes: Vec<EpisodeScore>,
+    /// Return baselines.
+    pub baselines: Baselines,
+}
+
+/// Version of [`FilterResult`]'s format.
+pub const RESULT_VERSION: u32 = 1;
+
+fn top_fraction(returns: &[f64], fraction: f64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..returns.len()).collect();
+    // Ties broken by index so the order is stable.
+    order.sort_by(|&a, &b| returns[b].total_cmp(&returns[a]).then(a.cmp(&b)));
+    let n = ((returns.len() as f64 * fraction).ceil() as usize).clamp(1, returns.len());
+    let mut top = order[..n].to_vec();
+    top.sort_unstable();
+    top
+}
+
+fn seed_episodes(ds: &Dataset, returns: &[f64], rule: &SeedRule) -> Vec<usize> {
+    match *rule {
+        SeedRule::TopFraction { fraction } => top_fraction(returns, fraction),
+        SeedRule::RewardRule {
+            last_steps,
+            last_min,
+            first_steps,
+            first_max,
+        } => ds
+            .episodes()
+            .iter()
+            .enumerate()
+            .filter(|(_, ep)| {
+                let r = &ds.rewards()[ep.rows()];
+                let mean = |s: &[f32]| {
+                    s.iter().map(|&v| f64::from(v)).sum::<f64>() / s.len().max(1) as f64
+                };
+                let last = &r[r.len().saturating_sub(last_steps)..];
+                let first = &r[..first_steps.min(r.len())];
+                mean(last) >= last_min && mean(first) <= first_max
+            })
+            .map(|(i, _)| i)
+            .collect(),
+    }
+}
+
+/// A uniform random action at least `min_distance` from `true_action` (a few tries, then the
+/// farthest found).
+fn far_random_action(
+    rng: &mut ChaCha8Rng,
+    true_action: &[f32],
+    min_distance: f32,
+    out: &mut [f32],
+) {
+    let mut best = 0.0f32;
+    let mut candidate = [0.0f32; ACTION_DIM];
+    for _ in 0..16 {
+        for c in candidate.iter_mut() {
+            *c = rng.random_range(-MAX_TORQUE_NM..MAX_TORQUE_NM);
+        }
+        let d = crate::trifinger::reward::distance(&candidate, true_action);
+        if d > best {
+            best = d;
+            out.copy_from_slice(&candidate);
+        }
+        if d >= min_distance {
+            return;
+        }
+    }
+}
+
+/// Builds the classifier for this dataset and config.
+fn classifier(obs_dim: usize, config: &FilterConfig, seed: u64) -> ConcatNet {
+    let (hidden, encoding) = match config.encoder.split_last() {
+        Some((last, hidden)) => (hidden.to_vec(), *last),
+        None => (Vec::new(), 2 * ACTION_DIM),
+    };
+    let encoder = MlpSpec::mlp(obs_dim, &hidden, encoding, None);
+    let predictor = MlpSpec::mlp(encoding + ACTION_DIM, &config.predictor, 2, None);
+    ConcatNet::new(&encoder, ACTION_DIM, &predictor, seed)
+}
+
+/// p(expert) of every transition under `net` (eval mode, in large batches).
+fn score_transitions(net: &mut ConcatNet, ds: &Dataset) -> Vec<f32> {
+    const BATCH: usize = 8192;
+    let n = ds.n_transitions();
+    let d = ds.obs_dim();
+    let mut p = vec![0.0f32; n];
+    let mut start = 0;
+    while start < n {
+        let rows = BATCH.min(n - start);
+        let out = net.forward(
+            &ds.observations()[start * d..(start + rows) * d],
+            &ds.actions()[start * ACTION_DIM..(start + rows) * ACTION_DIM],
+            rows,
+            Mode::Eval,
+        );
+        loss::softmax_probability(out, 2, 1, &mut p[start..start + rows]);
+        start += rows;
+    }
+    p
+}
+
+/// Mean, minimum and 10th percentile of each episode's per-step probabilities.
+fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<(f64, f64, f64)> {
+    ds.episodes()
+        .iter()
+        .map(|ep| {
+            let steps = &p[ep.rows()];
+            let mean = steps.iter().map(|&v| f64::from(v)).sum::<f64>() / steps.len().max(1) as f64;
+            let mut sorted = steps.to_vec();
+            sorted.sort_by(f32::total_cmp);
+            let min = f64::from(sorted.first().copied().unwrap_or(0.0));
+            let p10 = f64::from(sorted[(sorted.len().saturating_sub(1)) / 10]);
+            (mean, min, p10)
+        })
+        .collect()
+}
+
+/// Runs the filter on `ds`. `cancel` is polled every training step; `progress` hears each turn
+/// and epoch.
+pub fn run(
+    ds: &Dataset,
+    config: &FilterConfig,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<FilterResult> {
+    let stats = episode_stats(ds);
+    let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
+    let mut positives = seed_episodes(ds, &returns, &config.seed_rule);
+    if positives.is_empty() {
+        return Err(SiftError::InvalidArgument(
+            "the seed rule selects no episode; try --seed-top".into(),
+        ));
+    }
+    let theta = match config.threshold {
+        Threshold::Fixed { theta } => theta,
+    };
+    let d = ds.obs_dim();
+    let (low, high) = ds.layout().obs_bounds();
+    let mix = config.negatives;
+    let kinds = [
+        mix.positive_state_random_action,
+        mix.random_state_positive_action,
+        mix.random_state_random_action,
+        mix.positive_state_other_action,
+    ];
+    let total_weight: f64 = kinds.iter().sum();
+    if total_weight <= 0.0 {
+        return Err(SiftError::InvalidArgument(
+            "the negative mix is all zero".into(),
+        ));
+    }
+    let half = (config.batch / 2).max(1);
+    let batch = 2 * half;
+    let mut turns = Vec::new();
+    let mut scores = Vec::new();
+    for turn in 0..config.max_turns.max(1) {
+        progress(Progress::Turn {
+            turn,
+            n_positive: positives.len(),
+        });
+        let is_positive: Vec<bool> = {
+            let mut v = vec![false; ds.n_episodes()];
+            for &e in &positives {
+                v[e] = true;
+            }
+            v
+        };
+        let pos_rows: Vec<u32> = positives
+            .iter()
+            .flat_map(|&e| ds.episodes()[e].rows().map(|r| r as u32))
+            .collect();
+        let other_rows: Vec<u32> = (0..ds.n_episodes())
+            .filter(|&e| !is_positive[e])
+            .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
+            .collect();
+        let turn_seed = config
+            .seed
+            .wrapping_mul(1_000_003)
+            .wrapping_add(turn as u64);
+        let mut rng = ChaCha8Rng::seed_from_u64(turn_seed);
+        let mut net = classifier(d, config, turn_seed);
+        let mut adam = Adam::new(AdamConfig::new(config.lr, config.weight_decay), &mut net);
+        let mut x = vec![0.0f32; batch * d];
+        let mut a = vec![0.0f32; batch * ACTION_DIM];
+        let mut labels = vec![0u8; batch];
+        labels[..half].fill(1);
+        let mut grad = vec![0.0f32; batch * 2];
+        let epochs = config.epochs.max(1);
+        let steps_per_epoch = pos_rows
+            .len()
+            .div_ceil(half)
+            .max(config.min_steps_per_turn.div_ceil(epochs));
+        let mut order = pos_rows.clone();
+        let mut last_loss = 0.0;
+        for epoch in 0..epochs {
+            order.shuffle(&mut rng);
+            let mut epoch_loss = 0.0;
+            for step in 0..steps_per_epoch {
+                if cancel.load(Ordering::Relaxed) {
+                    return Err(SiftError::Cancelled);
+                }
+                for i in 0..half {
+                    let r = order[(step * half + i) % order.len()] as usize;
+                    x[i * d..(i + 1) * d].copy_from_slice(ds.obs_row(r));
+                    a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
+                }
+                for i in half..batch {
+                    let mut pick = rng.random_range(0.0..total_weight);
+                    let mut kind = 0;
+                    while kind < 3 && pick >= kinds[kind] {
+                        pick -= kinds[kind];
+                        kind += 1;
+                    }
+                    if kind == 3 && other_rows.is_empty() {
+                        kind = 0;
+                    }
+                    let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
+                    let xs = &mut x[i * d..(i + 1) * d];
+                    let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+                    let random_state = kind == 1 || kind == 2;
+                    if random_state {
+                        for ((v, lo), hi) in xs.iter_mut().zip(&low).zip(&high) {
+                            *v = rng.random_range(*lo..=*hi);
+                        }
+                    } else {
+                        xs.copy_from_slice(ds.obs_row(pos));
+                    }
+                    match kind {
+                        1 => ar.copy_from_slice(ds.action_row(pos)),
+                        3 => {
+                            let true_action = ds.action_row(pos);
+                            let mut best = -1.0f32;
+                            for _ in 0..16 {
+                                let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
+                                let dist = crate::trifinger::reward::distance(
+                                    ds.action_row(o),
+                                    true_action,
+                                );
+                                if dist > best {
+                                    best = dist;
+                                    ar.copy_from_slice(ds.action_row(o));
+                                }
+                                if dist >= config.min_action_distance {
+                                    break;
+                                }
+                            }
+                        }
+                        _ => far_random_action(
+                            &mut rng,
+                            ds.action_row(pos),
+                            config.min_action_distance,
+                            ar,
+                        ),
+                    }
+                }
+                let out = net.forward(&x, &a, batch, Mode::Train);
+                let l = loss::softmax_cross_entropy(out, &labels, 2, &mut grad);
+                net.backward(&grad);
+                adam.step(&mut net);
+                epoch_loss += f64::from(l);
+            }
+            last_loss = epoch_loss / steps_per_epoch.max(1) as f64;
+            progress(Progress::Epoch {
+                turn,
+                epoch,
+                epochs,
+                loss: last_loss,
+            });
+        }
+        let p = score_transitions(&mut net, ds);
+        scores = episode_scores(ds, &p);
+        let selected: Vec<usize> = (0..ds.n_episodes())
+            .filter(|&e| scores[e].0 >= theta)
+            .collect();
+        progress(Progress::TurnDone {
+            turn,
+            n_selected: selected.len(),
+        });
+        turns.push(TurnSummary {
+            n_positive: positives.len(),
+            loss: last_loss,
+            n_selected: selected.len(),
+        });
+        // Membership is recomputed from scratch each turn; stop when it settles or empties.
+        if selected == positives || selected.is_empty() {
+            break;
+        }
+        positives = selected;
+    }
+    let first = ds.origin().first_episode;
+    let episodes = scores
+        .iter()
+        .enumerate()
+        .map(|(e, &(confidence, min, p10))| EpisodeScore {
+            index: first + e,
+            confidence,
+            min,
+            p10,
+            selected: confidence >= theta,
+        })
+        .collect();
+    let offset = |v: Vec<usize>| v.into_iter().map(|e| e + first).collect();
+    Ok(FilterResult {
+        version: RESULT_VERSION,
+        dataset: ds.origin().path.display().to_string(),
+        config: config.clone(),
+        seed: config.seed,
+        theta_conf: theta,
+        turns,
+        episodes,
+        baselines: Baselines {
+            top10: offset(top_fraction(&returns, 0.10)),
+            top50: offset(top_fraction(&returns, 0.50)),
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::{Episode, Layout, LayoutKind, Origin, Task};
+    use crate::filter::{NegativeMix, SeedRule};
+
+    /// 40 episodes of 60 steps: experts (every third episode, and high return) act as a fixed
+    /// function of the state; the others act at random.
+    fn by_construction() -> (Dataset, Vec<bool>) {
+        let layout = Layout::new(Task::Push, LayoutKind::V1);
+        let d = layout.obs_dim();
+        let (low, high) = layout.obs_bounds();
+        let (n_eps, len) = (40, 60);
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut obs = vec![0.0f32; n_eps * len * d];
+        let mut actions = vec![0.0f32; n_eps * len * ACTION_DIM];
+        let mut rewards = vec![0.0f32; n_eps * len];
+        let mut timeouts = vec![false; n_eps * len];
+        let expert: Vec<bool> = (0..n_eps).map(|e| e % 3 == 0).collect();
+        for e in 0..n_eps {
+            for t in 0..len {
+                let r = e * len + t;
+                for j in 0..d {
+                    obs[r * d + j] = rng.random_range(low[j]..=high[j]);
+                }
+                for j in 0..ACTION_DIM {
+                    actions[r * ACTION_DIM + j] = if expert[e] {
+                        0.3 * (4.0 * obs[r * d + 69 + j]).tanh()
+                    } else {
+                        rng.random_range(-0.397..0.397)
+                    };
+                }
+                rewards[r] = if expert[e] { 0.9 } else { 0.3 } + 0.001 * e as f32;
+            }
+            timeouts[e * len + len - 1] = true;
+        }
+        let episodes = (0..n_eps)
+            .map(|e| Episode {
+                start: e * len,
+                len,
+            })
+            .collect();
+        let ds = Dataset::new(
+            layout,
+            obs,
+            actions,
+            rewards,
+            timeouts,
+            episodes,
+            Origin::generated(),
+        )
+        .unwrap();
+        (ds, expert)
+    }
+
+    fn small_config() -> FilterConfig {
+        FilterConfig {
+            seed_rule: SeedRule::TopFraction { fraction: 0.1 },
+            negatives: NegativeMix::winners(),
+            encoder: vec![64, 32, 18],
+            predictor: vec![32],
+            batch: 256,
+            epochs: 6,
+            threshold: Threshold::Fixed { theta: 0.5 },
+            max_turns: 4,
+            ..FilterConfig::for_task(Task::Push)
+        }
+    }
+
+    #[test]
+    fn finds_every_expert_when_they_differ_by_construction() {
+        let (ds, expert) = by_construction();
+        let mut events = Vec::new();
+        let result = run(&ds, &small_config(), &AtomicBool::new(false), &mut |p| {
+            events.push(p)
+        })
+        .unwrap();
+        let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
+        assert_eq!(
+            selected,
+            expert,
+            "confidences: {:?}",
+            result
+                .episodes
+                .iter()
+                .map(|e| e.confidence)
+                .collect::<Vec<_>>()
+        );
+        assert!(result.turns.len() >= 2, "the selection grew from the seed");
+        assert!(matches!(
+            events.first(),
+            Some(Progress::Turn { turn: 0, .. })
+        ));
+        assert_eq!(result.baselines.top10.len(), 4);
+    }
+
+    #[test]
+    fn a_run_is_repeatable_and_cancellable() {
+        let (ds, _) = by_construction();
+        let config = FilterConfig {
+            max_turns: 1,
+            epochs: 2,
+            ..small_config()
+        };
+        let a = run(&ds, &config, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        let b = run(&ds, &config, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        assert_eq!(a, b);
+        let cancelled = run(&ds, &config, &AtomicBool::new(true), &mut |_| {});
+        assert!(matches!(cancelled, Err(SiftError::Cancelled)));
+    }
+}
