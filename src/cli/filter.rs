@@ -55,6 +55,12 @@ pub struct FilterArgs {
     /// Maximum number of turns.
     #[arg(long)]
     max_turns: Option<usize>,
+    /// Choose theta_conf each turn from the valley of the confidence histogram (capped at 0.96).
+    #[arg(long, conflicts_with = "theta")]
+    adaptive: bool,
+    /// Classifiers per turn (their mean p(expert) is the confidence).
+    #[arg(long, default_value_t = 1)]
+    ensemble: usize,
 }
 
 #[derive(Default)]
@@ -118,6 +124,10 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     if let Some(theta) = args.theta {
         config.threshold = Threshold::Fixed { theta };
     }
+    if args.adaptive {
+        config.threshold = Threshold::Adaptive { cap: 0.96 };
+    }
+    config.ensemble = args.ensemble;
     if let Some(e) = args.epochs {
         config.epochs = e;
     }
@@ -126,7 +136,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     }
     let bar = super::bench::progress_bar("filter");
     let cancel = AtomicBool::new(false);
-    let result = filter::run(&ds, &config, &cancel, &mut |p| match p {
+    let outcome = filter::run(&ds, &config, &cancel, &mut |p| match p {
         Progress::Turn { turn, n_positive } => {
             bar.set_message(format!("turn {turn}: {n_positive} positives"));
             bar.set_position(0);
@@ -146,6 +156,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         }
     })?;
     bar.finish_and_clear();
+    let result = outcome.result;
     let json = serde_json::to_string_pretty(&result)?;
     sift::formats::write_text(&args.out, &json, super::overwrite(args.force))?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();

@@ -86,6 +86,12 @@ pub enum Threshold {
         /// The threshold on the episode confidence.
         theta: f64,
     },
+    /// The later paper's rule: the last local minimum of a degree-6 polynomial fitted to the
+    /// 20-bin histogram of episode confidences, capped (0.96); the cap when there is none.
+    Adaptive {
+        /// The largest threshold it may choose.
+        cap: f64,
+    },
 }
 
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed
@@ -118,6 +124,9 @@ pub struct FilterConfig {
     pub threshold: Threshold,
     /// Maximum number of turns.
     pub max_turns: usize,
+    /// Classifiers per turn; the episode confidence averages their p(expert) (paper: 1; the
+    /// positive-unlabelled follow-up: 3).
+    pub ensemble: usize,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
 }
@@ -143,6 +152,7 @@ impl FilterConfig {
                 },
             },
             max_turns: 5,
+            ensemble: 1,
             seed: 0,
         }
     }

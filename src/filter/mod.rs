@@ -9,4 +9,6 @@ pub mod config;
 pub mod run;
 
 pub use config::{FilterConfig, NegativeMix, SeedRule, Threshold};
-pub use run::{EpisodeScore, FilterResult, Progress, TurnSummary, run};
+pub use run::{
+    EpisodeScore, FilterOutcome, FilterResult, Progress, TurnSummary, adaptive_threshold, run,
+};

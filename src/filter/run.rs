@@ -213,6 +213,204 @@ fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<(f64, f64, f64)> {
         .collect()
 }
 
+/// Number of histogram bins of the adaptive threshold.
+const ADAPTIVE_BINS: usize = 20;
+/// Degree of the polynomial fitted to the histogram.
+const ADAPTIVE_DEGREE: usize = 6;
+
+/// The adaptive threshold: the last valley (a local minimum with higher ground on both sides) of
+/// a polynomial fitted (least squares) to the histogram of `confidences` on [0, 1], or `cap`
+/// when there is none or it lies above `cap`.
+pub fn adaptive_threshold(confidences: &[f64], cap: f64) -> f64 {
+    let mut counts = [0.0f64; ADAPTIVE_BINS];
+    for &c in confidences {
+        let bin = ((c.clamp(0.0, 1.0) * ADAPTIVE_BINS as f64) as usize).min(ADAPTIVE_BINS - 1);
+        counts[bin] += 1.0;
+    }
+    let centre = |b: usize| (b as f64 + 0.5) / ADAPTIVE_BINS as f64;
+    let design = nalgebra::DMatrix::from_fn(ADAPTIVE_BINS, ADAPTIVE_DEGREE + 1, |b, k| {
+        centre(b).powi(k as i32)
+    });
+    let target = nalgebra::DVector::from_column_slice(&counts);
+    let Ok(coef) = design.svd(true, true).solve(&target, 1e-12) else {
+        return cap;
+    };
+    let poly = |x: f64| {
+        (0..=ADAPTIVE_DEGREE)
+            .map(|k| coef[k] * x.powi(k as i32))
+            .sum::<f64>()
+    };
+    let grid: Vec<f64> = (0..=1000)
+        .map(|i| 0.02 + 0.96 * i as f64 / 1000.0)
+        .collect();
+    let values: Vec<f64> = grid.iter().map(|&x| poly(x)).collect();
+    // A valley needs higher ground on both sides (by 5 % of the tallest bin): a fit that merely
+    // slopes down towards an edge has a minimum there, but no valley.
+    let margin = 0.05 * counts.iter().copied().fold(0.0, f64::max);
+    let mut last_valley = None;
+    for i in 1..values.len() - 1 {
+        let v = values[i];
+        if v < values[i - 1] && v <= values[i + 1] {
+            let left = values[..i]
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            let right = values[i + 1..]
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            if left > v + margin && right > v + margin {
+                last_valley = Some(grid[i]);
+            }
+        }
+    }
+    last_valley.map_or(cap, |x| x.min(cap))
+}
+
+/// A finished run: the result file's content and the per-step p(expert) of the last turn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterOutcome {
+    /// What RESULT.json holds.
+    pub result: FilterResult,
+    /// p(expert) of every transition under the last turn's classifier (ensemble mean), for
+    /// per-step curves of an episode.
+    pub step_probabilities: Vec<f32>,
+}
+
+impl FilterOutcome {
+    /// The per-step p(expert) of one episode (dataset-relative index).
+    pub fn episode_probabilities<'a>(&'a self, ds: &Dataset, episode: usize) -> &'a [f32] {
+        ds.episodes()
+            .get(episode)
+            .and_then(|e| self.step_probabilities.get(e.rows()))
+            .unwrap_or(&[])
+    }
+}
+
+/// What the negatives are drawn from in one turn.
+struct Sampler<'a> {
+    pos_rows: &'a [u32],
+    other_rows: &'a [u32],
+    low: &'a [f32],
+    high: &'a [f32],
+    kinds: [f64; 4],
+}
+
+/// Trains one fresh classifier on the turn's positives and negatives; returns p(expert) of every
+/// transition and the last epoch's mean loss.
+#[allow(clippy::too_many_arguments)]
+fn train_member(
+    ds: &Dataset,
+    config: &FilterConfig,
+    sampler: &Sampler<'_>,
+    seed: u64,
+    turn: usize,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(Vec<f32>, f64)> {
+    let Sampler {
+        pos_rows,
+        other_rows,
+        low,
+        high,
+        kinds,
+    } = *sampler;
+    let total_weight: f64 = kinds.iter().sum();
+    let d = ds.obs_dim();
+    let half = (config.batch / 2).max(1);
+    let batch = 2 * half;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut net = classifier(d, config, seed);
+    let mut adam = Adam::new(AdamConfig::new(config.lr, config.weight_decay), &mut net);
+    let mut x = vec![0.0f32; batch * d];
+    let mut a = vec![0.0f32; batch * ACTION_DIM];
+    let mut labels = vec![0u8; batch];
+    labels[..half].fill(1);
+    let mut grad = vec![0.0f32; batch * 2];
+    let epochs = config.epochs.max(1);
+    let steps_per_epoch = pos_rows
+        .len()
+        .div_ceil(half)
+        .max(config.min_steps_per_turn.div_ceil(epochs));
+    let mut order = pos_rows.to_vec();
+    let mut last_loss = 0.0;
+    for epoch in 0..epochs {
+        order.shuffle(&mut rng);
+        let mut epoch_loss = 0.0;
+        for step in 0..steps_per_epoch {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(SiftError::Cancelled);
+            }
+            for i in 0..half {
+                let r = order[(step * half + i) % order.len()] as usize;
+                x[i * d..(i + 1) * d].copy_from_slice(ds.obs_row(r));
+                a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
+            }
+            for i in half..batch {
+                let mut pick = rng.random_range(0.0..total_weight);
+                let mut kind = 0;
+                while kind < 3 && pick >= kinds[kind] {
+                    pick -= kinds[kind];
+                    kind += 1;
+                }
+                if kind == 3 && other_rows.is_empty() {
+                    kind = 0;
+                }
+                let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
+                let xs = &mut x[i * d..(i + 1) * d];
+                let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+                let random_state = kind == 1 || kind == 2;
+                if random_state {
+                    for ((v, lo), hi) in xs.iter_mut().zip(low).zip(high) {
+                        *v = rng.random_range(*lo..=*hi);
+                    }
+                } else {
+                    xs.copy_from_slice(ds.obs_row(pos));
+                }
+                match kind {
+                    1 => ar.copy_from_slice(ds.action_row(pos)),
+                    3 => {
+                        let true_action = ds.action_row(pos);
+                        let mut best = -1.0f32;
+                        for _ in 0..16 {
+                            let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
+                            let dist =
+                                crate::trifinger::reward::distance(ds.action_row(o), true_action);
+                            if dist > best {
+                                best = dist;
+                                ar.copy_from_slice(ds.action_row(o));
+                            }
+                            if dist >= config.min_action_distance {
+                                break;
+                            }
+                        }
+                    }
+                    _ => far_random_action(
+                        &mut rng,
+                        ds.action_row(pos),
+                        config.min_action_distance,
+                        ar,
+                    ),
+                }
+            }
+            let out = net.forward(&x, &a, batch, Mode::Train);
+            let l = loss::softmax_cross_entropy(out, &labels, 2, &mut grad);
+            net.backward(&grad);
+            adam.step(&mut net);
+            epoch_loss += f64::from(l);
+        }
+        last_loss = epoch_loss / steps_per_epoch.max(1) as f64;
+        progress(Progress::Epoch {
+            turn,
+            epoch,
+            epochs,
+            loss: last_loss,
+        });
+    }
+    let p = score_transitions(&mut net, ds);
+    Ok((p, last_loss))
+}
+
 /// Runs the filter on `ds`. `cancel` is polled every training step; `progress` hears each turn
 /// and epoch.
 pub fn run(
@@ -220,7 +418,7 @@ pub fn run(
     config: &FilterConfig,
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(Progress),
-) -> Result<FilterResult> {
+) -> Result<FilterOutcome> {
     let stats = episode_stats(ds);
     let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
     let mut positives = seed_episodes(ds, &returns, &config.seed_rule);
@@ -229,10 +427,10 @@ pub fn run(
             "the seed rule selects no episode; try --seed-top".into(),
         ));
     }
-    let theta = match config.threshold {
+    let mut theta = match config.threshold {
         Threshold::Fixed { theta } => theta,
+        Threshold::Adaptive { cap } => cap,
     };
-    let d = ds.obs_dim();
     let (low, high) = ds.layout().obs_bounds();
     let mix = config.negatives;
     let kinds = [
@@ -247,10 +445,9 @@ pub fn run(
             "the negative mix is all zero".into(),
         ));
     }
-    let half = (config.batch / 2).max(1);
-    let batch = 2 * half;
     let mut turns = Vec::new();
     let mut scores = Vec::new();
+    let mut step_p = Vec::new();
     for turn in 0..config.max_turns.max(1) {
         progress(Progress::Turn {
             turn,
@@ -271,102 +468,42 @@ pub fn run(
             .filter(|&e| !is_positive[e])
             .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
             .collect();
-        let turn_seed = config
-            .seed
-            .wrapping_mul(1_000_003)
-            .wrapping_add(turn as u64);
-        let mut rng = ChaCha8Rng::seed_from_u64(turn_seed);
-        let mut net = classifier(d, config, turn_seed);
-        let mut adam = Adam::new(AdamConfig::new(config.lr, config.weight_decay), &mut net);
-        let mut x = vec![0.0f32; batch * d];
-        let mut a = vec![0.0f32; batch * ACTION_DIM];
-        let mut labels = vec![0u8; batch];
-        labels[..half].fill(1);
-        let mut grad = vec![0.0f32; batch * 2];
-        let epochs = config.epochs.max(1);
-        let steps_per_epoch = pos_rows
-            .len()
-            .div_ceil(half)
-            .max(config.min_steps_per_turn.div_ceil(epochs));
-        let mut order = pos_rows.clone();
+        let mut p_sum = vec![0.0f32; ds.n_transitions()];
         let mut last_loss = 0.0;
-        for epoch in 0..epochs {
-            order.shuffle(&mut rng);
-            let mut epoch_loss = 0.0;
-            for step in 0..steps_per_epoch {
-                if cancel.load(Ordering::Relaxed) {
-                    return Err(SiftError::Cancelled);
-                }
-                for i in 0..half {
-                    let r = order[(step * half + i) % order.len()] as usize;
-                    x[i * d..(i + 1) * d].copy_from_slice(ds.obs_row(r));
-                    a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
-                }
-                for i in half..batch {
-                    let mut pick = rng.random_range(0.0..total_weight);
-                    let mut kind = 0;
-                    while kind < 3 && pick >= kinds[kind] {
-                        pick -= kinds[kind];
-                        kind += 1;
-                    }
-                    if kind == 3 && other_rows.is_empty() {
-                        kind = 0;
-                    }
-                    let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
-                    let xs = &mut x[i * d..(i + 1) * d];
-                    let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
-                    let random_state = kind == 1 || kind == 2;
-                    if random_state {
-                        for ((v, lo), hi) in xs.iter_mut().zip(&low).zip(&high) {
-                            *v = rng.random_range(*lo..=*hi);
-                        }
-                    } else {
-                        xs.copy_from_slice(ds.obs_row(pos));
-                    }
-                    match kind {
-                        1 => ar.copy_from_slice(ds.action_row(pos)),
-                        3 => {
-                            let true_action = ds.action_row(pos);
-                            let mut best = -1.0f32;
-                            for _ in 0..16 {
-                                let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
-                                let dist = crate::trifinger::reward::distance(
-                                    ds.action_row(o),
-                                    true_action,
-                                );
-                                if dist > best {
-                                    best = dist;
-                                    ar.copy_from_slice(ds.action_row(o));
-                                }
-                                if dist >= config.min_action_distance {
-                                    break;
-                                }
-                            }
-                        }
-                        _ => far_random_action(
-                            &mut rng,
-                            ds.action_row(pos),
-                            config.min_action_distance,
-                            ar,
-                        ),
-                    }
-                }
-                let out = net.forward(&x, &a, batch, Mode::Train);
-                let l = loss::softmax_cross_entropy(out, &labels, 2, &mut grad);
-                net.backward(&grad);
-                adam.step(&mut net);
-                epoch_loss += f64::from(l);
-            }
-            last_loss = epoch_loss / steps_per_epoch.max(1) as f64;
-            progress(Progress::Epoch {
+        let members = config.ensemble.max(1);
+        for member in 0..members {
+            let member_seed = config
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add(turn as u64)
+                .wrapping_mul(31)
+                .wrapping_add(member as u64);
+            let (p, loss) = train_member(
+                ds,
+                config,
+                &Sampler {
+                    pos_rows: &pos_rows,
+                    other_rows: &other_rows,
+                    low: &low,
+                    high: &high,
+                    kinds,
+                },
+                member_seed,
                 turn,
-                epoch,
-                epochs,
-                loss: last_loss,
-            });
+                cancel,
+                progress,
+            )?;
+            last_loss = loss;
+            for (s, v) in p_sum.iter_mut().zip(&p) {
+                *s += v / members as f32;
+            }
         }
-        let p = score_transitions(&mut net, ds);
-        scores = episode_scores(ds, &p);
+        scores = episode_scores(ds, &p_sum);
+        step_p = p_sum;
+        if let Threshold::Adaptive { cap } = config.threshold {
+            let confidences: Vec<f64> = scores.iter().map(|s| s.0).collect();
+            theta = adaptive_threshold(&confidences, cap);
+        }
         let selected: Vec<usize> = (0..ds.n_episodes())
             .filter(|&e| scores[e].0 >= theta)
             .collect();
@@ -379,7 +516,8 @@ pub fn run(
             loss: last_loss,
             n_selected: selected.len(),
         });
-        // Membership is recomputed from scratch each turn; stop when it settles or empties.
+        // Membership is recomputed from scratch each turn; stop when it settles. A turn that
+        // selects nothing ends the run too.
         if selected == positives || selected.is_empty() {
             break;
         }
@@ -398,7 +536,7 @@ pub fn run(
         })
         .collect();
     let offset = |v: Vec<usize>| v.into_iter().map(|e| e + first).collect();
-    Ok(FilterResult {
+    let result = FilterResult {
         version: RESULT_VERSION,
         dataset: ds.origin().path.display().to_string(),
         config: config.clone(),
@@ -410,6 +548,10 @@ pub fn run(
             top10: offset(top_fraction(&returns, 0.10)),
             top50: offset(top_fraction(&returns, 0.50)),
         },
+    };
+    Ok(FilterOutcome {
+        result,
+        step_probabilities: step_p,
     })
 }
 
@@ -486,10 +628,12 @@ mod tests {
     fn finds_every_expert_when_they_differ_by_construction() {
         let (ds, expert) = by_construction();
         let mut events = Vec::new();
-        let result = run(&ds, &small_config(), &AtomicBool::new(false), &mut |p| {
+        let outcome = run(&ds, &small_config(), &AtomicBool::new(false), &mut |p| {
             events.push(p)
         })
         .unwrap();
+        assert_eq!(outcome.episode_probabilities(&ds, 3).len(), 60);
+        let result = &outcome.result;
         let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
         assert_eq!(
             selected,
@@ -507,6 +651,48 @@ mod tests {
             Some(Progress::Turn { turn: 0, .. })
         ));
         assert_eq!(result.baselines.top10.len(), 4);
+    }
+
+    #[test]
+    fn the_adaptive_threshold_finds_the_valley() {
+        // Two clusters of confidences, around 0.1 and 0.8: the valley lies between them.
+        let mut c: Vec<f64> = (0..60)
+            .map(|i| 0.05 + 0.1 * (i % 10) as f64 / 10.0)
+            .collect();
+        c.extend((0..40).map(|i| 0.72 + 0.16 * (i % 10) as f64 / 10.0));
+        let t = adaptive_threshold(&c, 0.96);
+        assert!(t > 0.2 && t < 0.7, "{t}");
+        // Capped.
+        assert!(adaptive_threshold(&c, 0.3) <= 0.3);
+        // One cluster: no valley, the cap.
+        let flat: Vec<f64> = (0..50).map(|i| 0.4 + 0.001 * i as f64).collect();
+        let t = adaptive_threshold(&flat, 0.96);
+        assert!(t >= 0.4, "{t}");
+    }
+
+    #[test]
+    fn an_ensemble_also_finds_every_expert() {
+        let (ds, expert) = by_construction();
+        let config = FilterConfig {
+            ensemble: 3,
+            threshold: Threshold::Adaptive { cap: 0.96 },
+            ..small_config()
+        };
+        let outcome = run(&ds, &config, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        let selected: Vec<bool> = outcome.result.episodes.iter().map(|e| e.selected).collect();
+        assert_eq!(
+            selected,
+            expert,
+            "theta {} turns {:?} confidences {:?}",
+            outcome.result.theta_conf,
+            outcome.result.turns,
+            outcome
+                .result
+                .episodes
+                .iter()
+                .map(|e| (e.confidence * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>()
+        );
     }
 
     #[test]
