@@ -58,6 +58,10 @@ pub struct FilterArgs {
     /// Choose theta_conf each turn from the valley of the confidence histogram (capped at 0.96).
     #[arg(long, conflicts_with = "theta")]
     adaptive: bool,
+    /// Also train against real transitions of the least confident episodes (weight 1 beside
+    /// the other kinds).
+    #[arg(long)]
+    real_negatives: bool,
     /// Classifiers per turn (their mean p(expert) is the confidence).
     #[arg(long, default_value_t = 1)]
     ensemble: usize,
@@ -128,6 +132,9 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         config.threshold = Threshold::Adaptive { cap: 0.96 };
     }
     config.ensemble = args.ensemble;
+    if args.real_negatives {
+        config.negatives.low_confidence_transition = 1.0;
+    }
     if let Some(e) = args.epochs {
         config.epochs = e;
     }

@@ -53,6 +53,10 @@ pub struct NegativeMix {
     pub random_state_random_action: f64,
     /// Winners: positive state + the action of a not-positive episode.
     pub positive_state_other_action: f64,
+    /// Sift: a real transition (state and action) of one of the lowest-confidence episodes
+    /// (lowest return at turn 0), see [`FilterConfig::low_confidence_fraction`].
+    #[serde(default)]
+    pub low_confidence_transition: f64,
 }
 
 impl NegativeMix {
@@ -63,6 +67,7 @@ impl NegativeMix {
             random_state_positive_action: 1.0,
             random_state_random_action: 1.0,
             positive_state_other_action: 0.0,
+            low_confidence_transition: 0.0,
         }
     }
 
@@ -73,6 +78,7 @@ impl NegativeMix {
             random_state_positive_action: 0.0,
             random_state_random_action: 0.0,
             positive_state_other_action: 1.0,
+            low_confidence_transition: 0.0,
         }
     }
 }
@@ -102,6 +108,10 @@ pub struct FilterConfig {
     pub seed_rule: SeedRule,
     /// Kinds of negatives.
     pub negatives: NegativeMix,
+    /// Fraction of episodes, the least confident of the previous turn (the lowest returns at
+    /// turn 0), whose transitions are the real negatives of `low_confidence_transition`.
+    #[serde(default = "default_low_confidence_fraction")]
+    pub low_confidence_fraction: f64,
     /// Minimum L2 distance between a negative action and the true one.
     pub min_action_distance: f32,
     /// Encoder widths (the last is the encoding, 2 x action_dim).
@@ -137,6 +147,7 @@ impl FilterConfig {
         FilterConfig {
             seed_rule: SeedRule::TopFraction { fraction: 0.10 },
             negatives: NegativeMix::winners(),
+            low_confidence_fraction: default_low_confidence_fraction(),
             min_action_distance: 0.4,
             encoder: vec![512, 512, 256, 128, 18],
             predictor: vec![128, 128],
@@ -156,4 +167,8 @@ impl FilterConfig {
             seed: 0,
         }
     }
+}
+
+fn default_low_confidence_fraction() -> f64 {
+    0.3
 }

@@ -291,9 +291,11 @@ impl FilterOutcome {
 struct Sampler<'a> {
     pos_rows: &'a [u32],
     other_rows: &'a [u32],
+    /// Transitions of the least confident episodes.
+    neg_rows: &'a [u32],
     low: &'a [f32],
     high: &'a [f32],
-    kinds: [f64; 4],
+    kinds: [f64; 5],
 }
 
 /// Trains one fresh classifier on the turn's positives and negatives; returns p(expert) of every
@@ -311,6 +313,7 @@ fn train_member(
     let Sampler {
         pos_rows,
         other_rows,
+        neg_rows,
         low,
         high,
         kinds,
@@ -349,11 +352,11 @@ fn train_member(
             for i in half..batch {
                 let mut pick = rng.random_range(0.0..total_weight);
                 let mut kind = 0;
-                while kind < 3 && pick >= kinds[kind] {
+                while kind < 4 && pick >= kinds[kind] {
                     pick -= kinds[kind];
                     kind += 1;
                 }
-                if kind == 3 && other_rows.is_empty() {
+                if (kind == 3 && other_rows.is_empty()) || (kind == 4 && neg_rows.is_empty()) {
                     kind = 0;
                 }
                 let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
@@ -369,6 +372,11 @@ fn train_member(
                 }
                 match kind {
                     1 => ar.copy_from_slice(ds.action_row(pos)),
+                    4 => {
+                        let neg = neg_rows[rng.random_range(0..neg_rows.len())] as usize;
+                        xs.copy_from_slice(ds.obs_row(neg));
+                        ar.copy_from_slice(ds.action_row(neg));
+                    }
                     3 => {
                         let true_action = ds.action_row(pos);
                         let mut best = -1.0f32;
@@ -438,6 +446,7 @@ pub fn run(
         mix.random_state_positive_action,
         mix.random_state_random_action,
         mix.positive_state_other_action,
+        mix.low_confidence_transition,
     ];
     let total_weight: f64 = kinds.iter().sum();
     if total_weight <= 0.0 {
@@ -446,9 +455,25 @@ pub fn run(
         ));
     }
     let mut turns = Vec::new();
-    let mut scores = Vec::new();
+    let mut scores: Vec<(f64, f64, f64)> = Vec::new();
     let mut step_p = Vec::new();
     for turn in 0..config.max_turns.max(1) {
+        // The least confident episodes of the previous turn (lowest returns at turn 0), never
+        // a positive one.
+        let ranking: Vec<f64> = if scores.is_empty() {
+            returns.clone()
+        } else {
+            scores.iter().map(|s| s.0).collect()
+        };
+        let n_neg = (ds.n_episodes() as f64 * config.low_confidence_fraction).floor() as usize;
+        let mut by_rank: Vec<usize> = (0..ds.n_episodes()).collect();
+        by_rank.sort_by(|&a, &b| ranking[a].total_cmp(&ranking[b]).then(a.cmp(&b)));
+        let neg_rows: Vec<u32> = by_rank
+            .into_iter()
+            .filter(|e| !positives.contains(e))
+            .take(n_neg)
+            .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
+            .collect();
         progress(Progress::Turn {
             turn,
             n_positive: positives.len(),
@@ -484,6 +509,7 @@ pub fn run(
                 &Sampler {
                     pos_rows: &pos_rows,
                     other_rows: &other_rows,
+                    neg_rows: &neg_rows,
                     low: &low,
                     high: &high,
                     kinds,
