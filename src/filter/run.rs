@@ -427,6 +427,7 @@ pub fn run(
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<FilterOutcome> {
+    crate::nn::flush_denormals();
     let stats = episode_stats(ds);
     let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
     let mut positives = seed_episodes(ds, &returns, &config.seed_rule);

@@ -108,3 +108,30 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<Mlp> {
 
 #[cfg(test)]
 mod tests;
+
+/// Makes this thread and every rayon worker flush denormal floats to zero (x86-64 MXCSR FTZ and
+/// DAZ bits; a no-op elsewhere).
+///
+/// Why: once a classifier saturates, softmax gradients become tiny and, multiplied through ten
+/// layers, denormal; x86 cores take a microcode assist on each denormal operand, and a filter turn
+/// on 2.8 M transitions slowed down several times over (docs/PERFORMANCE.md). Values that small
+/// carry no information for training. The setting is per thread and stays for the process.
+pub fn flush_denormals() {
+    fn set_this_thread() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            const FTZ_DAZ: u32 = 0x8040;
+            let mut csr: u32 = 0;
+            // SAFETY: stmxcsr / ldmxcsr read and write this thread's SSE control register; setting
+            // FTZ (bit 15) and DAZ (bit 6) only changes how denormal floats round, never memory.
+            #[allow(unsafe_code)]
+            unsafe {
+                std::arch::asm!("stmxcsr [{}]", in(reg) &mut csr, options(nostack));
+                csr |= FTZ_DAZ;
+                std::arch::asm!("ldmxcsr [{}]", in(reg) &csr, options(nostack, readonly));
+            }
+        }
+    }
+    set_this_thread();
+    rayon::broadcast(|_| set_this_thread());
+}

@@ -272,3 +272,16 @@ fn the_concatenated_network_passes_its_gradient_check() {
     }
     assert!(worst < 2e-2, "worst relative gradient error {worst}");
 }
+
+#[test]
+#[cfg(target_arch = "x86_64")]
+fn denormals_are_flushed_once_asked() {
+    flush_denormals();
+    let tiny = std::hint::black_box(f32::MIN_POSITIVE);
+    let half = std::hint::black_box(0.5f32);
+    // Without flush-to-zero this is the denormal 5.9e-39.
+    assert_eq!(tiny * half, 0.0);
+    // On a rayon worker too.
+    let on_worker = rayon::broadcast(|_| std::hint::black_box(f32::MIN_POSITIVE) * half);
+    assert!(on_worker.iter().all(|&v| v == 0.0));
+}
