@@ -284,3 +284,64 @@ fn the_symmetry_figure_is_drawn_from_data() {
         assert!(svg.contains(label));
     }
 }
+
+#[test]
+fn filter_writes_a_result_file_with_the_documented_fields() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("R.json");
+    let run = common::sift(&[
+        "filter",
+        common::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--epochs",
+        "1",
+        "--max-turns",
+        "1",
+        "--theta",
+        "0.5",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    // The sidecar labels are picked up: confusion matrices for Sift and both baselines.
+    for name in ["sift", "top10", "top50"] {
+        assert!(stdout.contains(&format!("  {name} ")), "{stdout}");
+    }
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    for key in [
+        "version",
+        "dataset",
+        "config",
+        "seed",
+        "theta_conf",
+        "turns",
+        "episodes",
+        "baselines",
+    ] {
+        assert!(r.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(r["episodes"].as_array().unwrap().len(), 40);
+    let ep = &r["episodes"][0];
+    for key in ["index", "confidence", "selected"] {
+        assert!(ep.get(key).is_some(), "episode lacks {key}");
+    }
+    assert_eq!(r["baselines"]["top10"].as_array().unwrap().len(), 4);
+    assert_eq!(r["baselines"]["top50"].as_array().unwrap().len(), 20);
+    // Written atomically: nothing else in the directory, and a second run refuses to overwrite.
+    assert_eq!(common::listing(dir.path()).len(), 1);
+    let again = common::sift(&[
+        "filter",
+        common::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--epochs",
+        "1",
+        "--max-turns",
+        "1",
+    ]);
+    assert_eq!(again.status.code(), Some(1));
+}

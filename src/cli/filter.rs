@@ -106,6 +106,13 @@ impl Confusion {
 
 /// Runs `sift filter`.
 pub fn run(args: &FilterArgs) -> Result<ExitCode> {
+    // Refuse before minutes of training, not after.
+    if !args.force && std::fs::symlink_metadata(&args.out).is_ok() {
+        return Err(sift::SiftError::Exists {
+            path: args.out.clone(),
+        }
+        .into());
+    }
     let ds = args.data.load()?;
     let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
     let expert: Option<Vec<bool>> = match &labels {
