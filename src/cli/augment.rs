@@ -17,12 +17,8 @@ use super::DatasetArgs;
 pub struct AugmentArgs {
     #[command(flatten)]
     data: DatasetArgs,
-    /// Target `.zarr` (v1: Zarr v2 in LMDB).
-    #[arg(long)]
-    out: PathBuf,
-    /// Replace the target if it exists (atomically).
-    #[arg(long)]
-    force: bool,
+    #[command(flatten)]
+    output: super::OutputArgs,
     /// Labels of the source; each copy inherits its episode's label in a sidecar beside the
     /// target. The sidecar beside the source is used if present.
     #[arg(long)]
@@ -40,9 +36,9 @@ pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
     let augmented = Augmented::new(&ds);
     super::write_v1_with_bar(
         &augmented,
-        &args.out,
+        &args.output.out,
         &WriteOptions::like_source(ds.origin()),
-        args.force,
+        args.output.force,
         "augmenting",
     )?;
     if let (Some(l), Some(provenance)) = (labels, augmented.provenance()) {
@@ -55,11 +51,11 @@ pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
             .iter()
             .map(|p| ds.episodes()[p.source_episode].len)
             .collect();
-        super::write_labels_beside(&l, &args.out, &episodes, &lens, args.force)?;
+        super::write_labels_beside(&l, &args.output.out, &episodes, &lens, args.output.force)?;
     }
     eprintln!(
         "wrote {}: {} episodes ({} raw x 3: raw, -120, -240), {} transitions",
-        args.out.display(),
+        args.output.out.display(),
         3 * ds.n_episodes(),
         ds.n_episodes(),
         augmented.n_rows()

@@ -15,12 +15,8 @@ use super::DatasetArgs;
 pub struct ConvertArgs {
     #[command(flatten)]
     data: DatasetArgs,
-    /// Target `.zarr` directory (v1: Zarr v2 in LMDB).
-    #[arg(long)]
-    out: PathBuf,
-    /// Replace the target if it exists (atomically).
-    #[arg(long)]
-    force: bool,
+    #[command(flatten)]
+    output: super::OutputArgs,
     /// Labels of the source; a renumbered sidecar is written beside the target. The sidecar
     /// beside the source is used if present.
     #[arg(long)]
@@ -36,20 +32,20 @@ pub fn run(args: &ConvertArgs) -> Result<ExitCode> {
     }
     super::write_v1_with_bar(
         &ds,
-        &args.out,
+        &args.output.out,
         &WriteOptions::like_source(ds.origin()),
-        args.force,
+        args.output.force,
         "writing",
     )?;
     if let Some(l) = labels {
         let first = ds.origin().first_episode;
         let episodes: Vec<usize> = (first..first + ds.n_episodes()).collect();
         let lens: Vec<usize> = ds.episodes().iter().map(|e| e.len).collect();
-        super::write_labels_beside(&l, &args.out, &episodes, &lens, args.force)?;
+        super::write_labels_beside(&l, &args.output.out, &episodes, &lens, args.output.force)?;
     }
     eprintln!(
         "wrote {}: {} episodes, {} transitions",
-        args.out.display(),
+        args.output.out.display(),
         ds.n_episodes(),
         ds.n_transitions()
     );

@@ -25,12 +25,8 @@ pub enum NegativesArg {
 pub struct FilterArgs {
     #[command(flatten)]
     data: DatasetArgs,
-    /// Where to write the result (JSON).
-    #[arg(long)]
-    out: PathBuf,
-    /// Replace the result if it exists.
-    #[arg(long)]
-    force: bool,
+    #[command(flatten)]
+    output: super::OutputArgs,
     /// Ground-truth labels, to print confusion matrices (the sidecar is used if present).
     #[arg(long)]
     labels: Option<PathBuf>,
@@ -107,9 +103,9 @@ impl Confusion {
 /// Runs `sift filter`.
 pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     // Refuse before minutes of training, not after.
-    if !args.force && std::fs::symlink_metadata(&args.out).is_ok() {
+    if !args.output.force && std::fs::symlink_metadata(&args.output.out).is_ok() {
         return Err(sift::SiftError::Exists {
-            path: args.out.clone(),
+            path: args.output.out.clone(),
         }
         .into());
     }
@@ -172,7 +168,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     bar.finish_and_clear();
     let result = outcome.result;
     let json = serde_json::to_string_pretty(&result)?;
-    sift::formats::write_text(&args.out, &json, super::overwrite(args.force))?;
+    sift::formats::write_text(&args.output.out, &json, super::overwrite(args.output.force))?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
     outln!(
         "{}: {} of {} episodes selected at theta_conf {} after {} turns; wrote {}",
@@ -181,7 +177,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         ds.n_episodes(),
         result.theta_conf,
         result.turns.len(),
-        args.out.display()
+        args.output.out.display()
     );
     if let Some(expert) = expert {
         let first = ds.origin().first_episode;

@@ -134,6 +134,17 @@ pub fn labels_for(
     Ok(Some(formats::read_labels(&path)?))
 }
 
+/// Where a command writes, shared by every subcommand that writes one target.
+#[derive(Debug, Args)]
+pub struct OutputArgs {
+    /// The target: a `.zarr` directory (v1: Zarr v2 in LMDB) or, for `filter`, the result JSON.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace the target if it exists (atomically).
+    #[arg(long)]
+    pub force: bool,
+}
+
 /// `--force` as a write policy.
 pub fn overwrite(force: bool) -> formats::Overwrite {
     if force {

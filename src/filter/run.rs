@@ -459,6 +459,17 @@ pub fn run(
     let mut scores: Vec<(f64, f64, f64)> = Vec::new();
     let mut step_p = Vec::new();
     for turn in 0..config.max_turns.max(1) {
+        progress(Progress::Turn {
+            turn,
+            n_positive: positives.len(),
+        });
+        let is_positive: Vec<bool> = {
+            let mut v = vec![false; ds.n_episodes()];
+            for &e in &positives {
+                v[e] = true;
+            }
+            v
+        };
         // The least confident episodes of the previous turn (lowest returns at turn 0), never
         // a positive one.
         let ranking: Vec<f64> = if scores.is_empty() {
@@ -471,21 +482,10 @@ pub fn run(
         by_rank.sort_by(|&a, &b| ranking[a].total_cmp(&ranking[b]).then(a.cmp(&b)));
         let neg_rows: Vec<u32> = by_rank
             .into_iter()
-            .filter(|e| !positives.contains(e))
+            .filter(|&e| !is_positive[e])
             .take(n_neg)
             .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
             .collect();
-        progress(Progress::Turn {
-            turn,
-            n_positive: positives.len(),
-        });
-        let is_positive: Vec<bool> = {
-            let mut v = vec![false; ds.n_episodes()];
-            for &e in &positives {
-                v[e] = true;
-            }
-            v
-        };
         let pos_rows: Vec<u32> = positives
             .iter()
             .flat_map(|&e| ds.episodes()[e].rows().map(|r| r as u32))
