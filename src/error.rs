@@ -144,7 +144,17 @@ pub enum SiftError {
         /// What is wrong (line, column, value).
         message: String,
     },
-    /// A target exists and overwriting was not requested.
+    /// A result or selection file is malformed or does not fit the dataset.
+    #[error("{path}: result file: {field}: {message}")]
+    ResultFile {
+        /// The result or selection file.
+        path: PathBuf,
+        /// The offending field (`episodes[3].index`, `version`, ...).
+        field: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The target of a write exists and replacing it was not asked for.
     #[error("{path}: already exists (pass --force to replace it)")]
     Exists {
         /// The target.

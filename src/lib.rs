@@ -7,10 +7,12 @@
 
 pub mod dataset;
 pub mod error;
+pub mod export;
 pub mod filter;
 pub mod formats;
 pub mod memory;
 pub mod nn;
+pub mod selection;
 pub mod symmetry;
 pub mod trifinger;
 

@@ -1,5 +1,7 @@
 //! The `sift` binary: parses the command line and dispatches to `cli`.
 
+#[cfg(feature = "app")]
+mod app;
 mod cli;
 
 use std::process::ExitCode;

@@ -202,12 +202,46 @@ fn inspect_json_is_one_object_with_the_documented_fields() {
 }
 
 #[test]
-fn the_default_run_inspects_the_sample() {
-    let out = common::sift(&[]);
-    assert!(out.status.success());
-    let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("40 episodes, 30000 transitions"), "{text}");
-    assert!(text.contains("returns"));
+fn the_app_opens_the_sample_and_takes_a_screenshot() {
+    // A real window needs a display: Xvfb (scripts/test installs it when it can).
+    let has_xvfb = std::process::Command::new("xvfb-run")
+        .arg("--help")
+        .output()
+        .is_ok();
+    if !has_xvfb {
+        eprintln!("SKIP: xvfb-run is not installed (apt-get install xvfb libgl1-mesa-dri)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("app.png");
+    let out = std::process::Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1920x1200x24"])
+        .arg(env!("CARGO_BIN_EXE_sift"))
+        .args([
+            "view",
+            "--size",
+            "1280x800",
+            "--focus",
+            "3",
+            "--rotations",
+            "--screenshot",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height in pixels (the window at 1 point = 1 pixel under Xvfb).
+    let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let height = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    assert_eq!((width, height), (1280, 800));
+    // A rendered frame, not a blank one: many distinct colours.
+    assert!(bytes.len() > 50_000, "{} bytes", bytes.len());
 }
 
 #[test]
@@ -331,8 +365,13 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     }
     assert_eq!(r["baselines"]["top10"].as_array().unwrap().len(), 4);
     assert_eq!(r["baselines"]["top50"].as_array().unwrap().len(), 20);
-    // Written atomically: nothing else in the directory, and a second run refuses to overwrite.
-    assert_eq!(common::listing(dir.path()).len(), 1);
+    // Written atomically: the result and its per-step sidecar, nothing else; a second run refuses
+    // to overwrite.
+    let names: Vec<String> = common::listing(dir.path())
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect();
+    assert_eq!(names, ["R.json", "R.steps.safetensors"]);
     let again = common::sift(&[
         "filter",
         common::sample().to_str().unwrap(),

@@ -8,6 +8,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use sift::filter::{self, FilterConfig, NegativeMix, Progress, SeedRule, Threshold};
+use sift::selection::Confusion;
 
 use super::DatasetArgs;
 
@@ -63,41 +64,19 @@ pub struct FilterArgs {
     ensemble: usize,
 }
 
-#[derive(Default)]
-struct Confusion {
-    tp: usize,
-    fp: usize,
-    tn: usize,
-    r#fn: usize,
-}
-
-impl Confusion {
-    fn of(selected: &[bool], expert: &[bool]) -> Self {
-        let mut c = Confusion::default();
-        for (&s, &e) in selected.iter().zip(expert) {
-            match (s, e) {
-                (true, true) => c.tp += 1,
-                (true, false) => c.fp += 1,
-                (false, false) => c.tn += 1,
-                (false, true) => c.r#fn += 1,
-            }
-        }
-        c
-    }
-    fn line(&self, name: &str) -> String {
-        let n = (self.tp + self.fp + self.tn + self.r#fn).max(1) as f64;
-        let precision = self.tp as f64 / (self.tp + self.fp).max(1) as f64;
-        let recall = self.tp as f64 / (self.tp + self.r#fn).max(1) as f64;
-        format!(
-            "  {name:<8} selected {:>4}  TP {:>4} FP {:>4} TN {:>4} FN {:>4}  precision {precision:.3} recall {recall:.3} accuracy {:.3}",
-            self.tp + self.fp,
-            self.tp,
-            self.fp,
-            self.tn,
-            self.r#fn,
-            (self.tp + self.tn) as f64 / n
-        )
-    }
+/// One line of a confusion matrix report.
+fn confusion_line(c: &Confusion, name: &str) -> String {
+    format!(
+        "  {name:<8} selected {:>4}  TP {:>4} FP {:>4} TN {:>4} FN {:>4}  precision {:.3} recall {:.3} accuracy {:.3}",
+        c.selected(),
+        c.tp,
+        c.fp,
+        c.tn,
+        c.r#fn,
+        c.precision(),
+        c.recall(),
+        c.accuracy()
+    )
 }
 
 /// Runs `sift filter`.
@@ -161,14 +140,21 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             bar.set_position(epoch as u64 + 1);
             bar.set_message(format!("loss {loss:.4}"));
         }
-        Progress::TurnDone { turn, n_selected } => {
+        Progress::TurnDone {
+            turn, n_selected, ..
+        } => {
             bar.println(format!("turn {turn}: {n_selected} episodes selected"));
         }
     })?;
     bar.finish_and_clear();
-    let result = outcome.result;
-    let json = serde_json::to_string_pretty(&result)?;
-    sift::formats::write_text(&args.output.out, &json, super::overwrite(args.output.force))?;
+    let result = &outcome.result;
+    // The per-step p(expert) goes beside the result, for the app's episode curves.
+    sift::formats::result::write_result(
+        &args.output.out,
+        result,
+        Some(&outcome.step_probabilities),
+        super::overwrite(args.output.force),
+    )?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
     outln!(
         "{}: {} of {} episodes selected at theta_conf {} after {} turns; wrote {}",
@@ -189,14 +175,23 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             m
         };
         let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
-        outln!("{}", Confusion::of(&selected, &expert).line("sift"));
         outln!(
             "{}",
-            Confusion::of(&as_mask(&result.baselines.top10), &expert).line("top10")
+            confusion_line(&Confusion::of(&selected, &expert), "sift")
         );
         outln!(
             "{}",
-            Confusion::of(&as_mask(&result.baselines.top50), &expert).line("top50")
+            confusion_line(
+                &Confusion::of(&as_mask(&result.baselines.top10), &expert),
+                "top10"
+            )
+        );
+        outln!(
+            "{}",
+            confusion_line(
+                &Confusion::of(&as_mask(&result.baselines.top50), &expert),
+                "top50"
+            )
         );
     }
     Ok(ExitCode::SUCCESS)

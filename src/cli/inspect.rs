@@ -31,6 +31,7 @@ pub struct InspectArgs {
 
 impl InspectArgs {
     /// Default arguments for one path (used for the built-in sample).
+    #[cfg(not(feature = "app"))]
     pub fn for_path(dataset: PathBuf) -> Self {
         InspectArgs {
             data: DatasetArgs {

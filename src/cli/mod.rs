@@ -12,16 +12,21 @@ macro_rules! outln {
 mod augment;
 mod bench;
 mod convert;
+mod export;
 mod figure;
 mod filter;
 mod inspect;
 mod validate;
+#[cfg(feature = "app")]
+mod view;
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+#[cfg(not(feature = "app"))]
+use anyhow::bail;
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use sift::formats::{self, ReadOptions};
@@ -43,13 +48,18 @@ enum Command {
     Validate(validate::ValidateArgs),
     /// Write (a range of episodes of) any dataset in the v1 format, atomically.
     Convert(convert::ConvertArgs),
-    /// Score every episode with the semi-supervised expert classifier (work in progress).
+    /// Score every episode with the semi-supervised expert classifier; writes RESULT.json.
     Filter(filter::FilterArgs),
+    /// Write the selected episodes of a result (optionally x3 augmented) as v1 or .npz.
+    Export(export::ExportArgs),
     /// Write the dataset followed by its -120 and -240 degree rotated copies (v1 format).
     Augment(augment::AugmentArgs),
     /// Figures for the documents, generated from data.
     #[command(subcommand)]
     Figure(figure::FigureCommand),
+    /// Open the desktop app on a dataset (default: the built-in sample).
+    #[cfg(feature = "app")]
+    View(view::ViewArgs),
     /// Benchmarks: tile a dataset to full scale, time a full load.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -202,9 +212,24 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Validate(args)) => validate::run(&args),
         Some(Command::Convert(args)) => convert::run(&args),
         Some(Command::Augment(args)) => augment::run(&args),
+        Some(Command::Export(args)) => export::run(&args),
         Some(Command::Filter(args)) => filter::run(&args),
         Some(Command::Bench(cmd)) => bench::run(&cmd),
         Some(Command::Figure(cmd)) => figure::run(&cmd),
+        #[cfg(feature = "app")]
+        Some(Command::View(args)) => view::run(&args),
+        #[cfg(feature = "app")]
+        None => view::run(&view::ViewArgs {
+            dataset: None,
+            result: None,
+            labels: None,
+            screenshot: None,
+            size: None,
+            focus: None,
+            rotations: false,
+        })
+        .context("opening the app on the built-in sample"),
+        #[cfg(not(feature = "app"))]
         None => {
             let sample = sample_path();
             if !sample.exists() {

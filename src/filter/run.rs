@@ -42,6 +42,11 @@ pub enum Progress {
         turn: usize,
         /// Episodes selected.
         n_selected: usize,
+        /// The threshold used in this turn.
+        theta: f64,
+        /// Each episode's confidence after this turn (dataset order), so a viewer can update
+        /// before the run ends.
+        confidence: Vec<f64>,
     },
 }
 
@@ -99,6 +104,10 @@ pub struct FilterResult {
     pub episodes: Vec<EpisodeScore>,
     /// Return baselines.
     pub baselines: Baselines,
+    /// Manual include (true) / exclude (false) decisions of an analyst, applied after the
+    /// threshold; `selected` above already includes them. Absent when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub overrides: Vec<crate::selection::SelectionEntry>,
 }
 
 /// Version of [`FilterResult`]'s format.
@@ -537,6 +546,8 @@ pub fn run(
         progress(Progress::TurnDone {
             turn,
             n_selected: selected.len(),
+            theta,
+            confidence: scores.iter().map(|s| s.0).collect(),
         });
         turns.push(TurnSummary {
             n_positive: positives.len(),
@@ -575,6 +586,7 @@ pub fn run(
             top10: offset(top_fraction(&returns, 0.10)),
             top50: offset(top_fraction(&returns, 0.50)),
         },
+        overrides: Vec::new(),
     };
     Ok(FilterOutcome {
         result,

@@ -11,6 +11,7 @@
 pub mod atomic;
 pub mod hdf5;
 pub mod lmdb;
+pub mod result;
 pub mod zarr;
 
 use std::ops::Range;
@@ -575,8 +576,13 @@ where
 }
 
 /// The conventional labels sidecar of a dataset: `<dir>/<stem>.labels.csv` beside
-/// `<dir>/<stem>.zarr` (or `.hdf5`, `.rrc22.hdf5`).
+/// `<dir>/<stem>.zarr` (or `.hdf5`, `.rrc22.hdf5`, `.npz`).
 pub fn labels_sidecar(dataset: &Path) -> PathBuf {
+    sidecar(dataset, "labels.csv")
+}
+
+/// `<dir>/<stem>.<suffix>` beside a dataset `<dir>/<stem>.zarr` (or `.hdf5`, `.npz`, ...).
+pub fn sidecar(dataset: &Path, suffix: &str) -> PathBuf {
     let name = dataset
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -586,8 +592,9 @@ pub fn labels_sidecar(dataset: &Path) -> PathBuf {
         .or_else(|| name.strip_suffix(".rrc22.hdf5"))
         .or_else(|| name.strip_suffix(".hdf5"))
         .or_else(|| name.strip_suffix(".h5"))
+        .or_else(|| name.strip_suffix(".npz"))
         .unwrap_or(&name);
-    dataset.with_file_name(format!("{stem}.labels.csv"))
+    dataset.with_file_name(format!("{stem}.{suffix}"))
 }
 
 /// Reads a labels file.

@@ -14,22 +14,24 @@ use crate::error::Result;
 
 pub use crate::dataset::EpisodeProvenance;
 
-/// A dataset and its rotated copies, computed on demand (a [`RowSource`] for streaming writers).
+/// A row source and its rotated copies, computed on demand (a [`RowSource`] for streaming
+/// writers). The source is a whole [`Dataset`] or any derived source, such as the selected
+/// episodes of an export ([`crate::dataset::Tiled`]).
 #[derive(Debug)]
-pub struct Augmented<'a> {
-    src: &'a Dataset,
+pub struct Augmented<'a, S: RowSource + ?Sized = Dataset> {
+    src: &'a S,
     symmetry: Symmetry,
     copies: Vec<Rotation>,
 }
 
-impl<'a> Augmented<'a> {
+impl<'a, S: RowSource + ?Sized> Augmented<'a, S> {
     /// Raw + the -120 and -240 copies.
-    pub fn new(src: &'a Dataset) -> Self {
+    pub fn new(src: &'a S) -> Self {
         Self::with_copies(src, Rotation::ALL.to_vec())
     }
 
     /// The given copies, in the given order.
-    pub fn with_copies(src: &'a Dataset, copies: Vec<Rotation>) -> Self {
+    pub fn with_copies(src: &'a S, copies: Vec<Rotation>) -> Self {
         Augmented {
             src,
             symmetry: Symmetry::new(src.layout()),
@@ -45,7 +47,7 @@ impl<'a> Augmented<'a> {
     /// Calls `f(out_offset_rows, rotation, src_row, n_rows)` for the runs of one copy covering
     /// output rows `start..start + n`.
     fn for_runs(&self, start: usize, n: usize, mut f: impl FnMut(usize, Rotation, usize, usize)) {
-        let per_copy = self.src.n_transitions();
+        let per_copy = self.src.n_rows();
         let mut row = start;
         let end = start + n;
         while row < end {
@@ -59,7 +61,9 @@ impl<'a> Augmented<'a> {
             row += take;
         }
     }
+}
 
+impl Augmented<'_, Dataset> {
     /// Materialises the augmented dataset in memory (parallel over rows).
     pub fn to_dataset(&self) -> Result<Dataset> {
         let n = self.n_rows();
@@ -112,17 +116,17 @@ pub fn augment(ds: &Dataset) -> Result<Dataset> {
     Augmented::new(ds).to_dataset()
 }
 
-impl RowSource for Augmented<'_> {
+impl<S: RowSource + ?Sized> RowSource for Augmented<'_, S> {
     fn layout(&self) -> &Layout {
         self.src.layout()
     }
 
     fn n_rows(&self) -> usize {
-        self.src.n_transitions() * self.copies.len()
+        self.src.n_rows() * self.copies.len()
     }
 
     fn episode_ends(&self) -> Vec<i64> {
-        let n = self.src.n_transitions() as i64;
+        let n = self.src.n_rows() as i64;
         let ends = self.src.episode_ends();
         (0..self.copies.len() as i64)
             .flat_map(|c| ends.iter().map(move |e| e + c * n))
@@ -132,8 +136,8 @@ impl RowSource for Augmented<'_> {
     fn provenance(&self) -> Option<Vec<EpisodeProvenance>> {
         // A source that is itself augmented composes: its copies rotate further.
         let base: Vec<EpisodeProvenance> = match self.src.provenance() {
-            Some(p) => p.to_vec(),
-            None => (0..self.src.n_episodes())
+            Some(p) => p,
+            None => (0..self.src.episode_ends().len())
                 .map(|e| EpisodeProvenance {
                     rotation: Rotation::IDENTITY,
                     source_episode: e,
@@ -154,12 +158,15 @@ impl RowSource for Augmented<'_> {
     }
 
     fn fill_obs(&self, start: usize, out: &mut [f32]) {
-        let d = self.src.obs_dim();
+        let d = self.src.layout().obs_dim();
         self.for_runs(start, out.len() / d, |dst, rotation, src, n| {
-            let src_rows = self.src.observations()[src * d..(src + n) * d].chunks_exact(d);
-            let dst_rows = out[dst * d..(dst + n) * d].chunks_exact_mut(d);
-            for (s, o) in src_rows.zip(dst_rows) {
-                self.symmetry.apply_obs(rotation, s, o);
+            let run = &mut out[dst * d..(dst + n) * d];
+            // The source fills the run, which is then rotated row by row where it lies.
+            self.src.fill_obs(src, run);
+            if rotation != Rotation::IDENTITY {
+                for row in run.chunks_exact_mut(d) {
+                    self.symmetry.apply_obs_in_place(rotation, row);
+                }
             }
         });
     }
@@ -167,23 +174,27 @@ impl RowSource for Augmented<'_> {
     fn fill_actions(&self, start: usize, out: &mut [f32]) {
         let a = ACTION_DIM;
         self.for_runs(start, out.len() / a, |dst, rotation, src, n| {
-            let src_rows = self.src.actions()[src * a..(src + n) * a].chunks_exact(a);
-            let dst_rows = out[dst * a..(dst + n) * a].chunks_exact_mut(a);
-            for (s, o) in src_rows.zip(dst_rows) {
-                self.symmetry.apply_action(rotation, s, o);
+            let run = &mut out[dst * a..(dst + n) * a];
+            self.src.fill_actions(src, run);
+            if rotation != Rotation::IDENTITY {
+                let mut copy = [0.0f32; ACTION_DIM];
+                for row in run.chunks_exact_mut(a) {
+                    copy.copy_from_slice(row);
+                    self.symmetry.apply_action(rotation, &copy, row);
+                }
             }
         });
     }
 
     fn fill_rewards(&self, start: usize, out: &mut [f32]) {
         self.for_runs(start, out.len(), |dst, _, src, n| {
-            out[dst..dst + n].copy_from_slice(&self.src.rewards()[src..src + n]);
+            self.src.fill_rewards(src, &mut out[dst..dst + n]);
         });
     }
 
     fn fill_timeouts(&self, start: usize, out: &mut [bool]) {
         self.for_runs(start, out.len(), |dst, _, src, n| {
-            out[dst..dst + n].copy_from_slice(&self.src.timeouts()[src..src + n]);
+            self.src.fill_timeouts(src, &mut out[dst..dst + n]);
         });
     }
 }

@@ -84,3 +84,25 @@ pub fn listing(dir: &Path) -> Vec<(String, u64)> {
     v.sort();
     v
 }
+
+/// The Python that has zarr-python 2 and lmdb: `SIFT_PYTHON`, else the test venv.
+pub fn python() -> Option<PathBuf> {
+    let candidates = [
+        std::env::var_os("SIFT_PYTHON").map(PathBuf::from),
+        Some(Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python")),
+    ];
+    for py in candidates.into_iter().flatten() {
+        let ok = std::process::Command::new(&py)
+            .args([
+                "-c",
+                "import zarr, lmdb; assert zarr.__version__.startswith('2')",
+            ])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if ok {
+            return Some(py);
+        }
+    }
+    eprintln!("SKIP: no Python with zarr<3 and lmdb (run ./scripts/test to set one up)");
+    None
+}

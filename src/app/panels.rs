@@ -1,0 +1,704 @@
+//! The views: each `*_ui` function renders part of [`AppState`] and pushes the user's actions
+//! as [`Command`]s; none of them changes the state itself.
+
+use egui::{Color32, RichText, Ui};
+use egui_extras::{Column, TableBuilder};
+use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, Points, VLine};
+
+use sift::export::ExportFormat;
+use sift::selection::CONFIDENCE_BINS;
+
+use super::state::{AppState, Colouring, Command, Level, SortColumn};
+
+/// Colours used throughout.
+pub mod palette {
+    use egui::Color32;
+    /// Everything (unselected).
+    pub const ALL: Color32 = Color32::from_rgb(110, 116, 128);
+    /// The selection.
+    pub const SELECTED: Color32 = Color32::from_rgb(66, 150, 250);
+    /// Ground-truth expert.
+    pub const EXPERT: Color32 = Color32::from_rgb(80, 200, 120);
+    /// Ground-truth non-expert.
+    pub const OTHER: Color32 = Color32::from_rgb(230, 110, 90);
+    /// theta_conf.
+    pub const THETA: Color32 = Color32::from_rgb(255, 200, 60);
+    /// The raw episode in 3D.
+    pub const RAW: Color32 = Color32::from_rgb(230, 230, 230);
+    /// The -120 degree copy.
+    pub const MINUS_120: Color32 = Color32::from_rgb(240, 120, 200);
+    /// The -240 degree copy.
+    pub const MINUS_240: Color32 = Color32::from_rgb(90, 220, 230);
+}
+
+/// Commands pushed by the views during one frame.
+pub type Commands = Vec<Command>;
+
+fn percent(x: f64) -> String {
+    format!("{:.1}%", 100.0 * x)
+}
+
+/// The summary bar: dataset facts, the selection, and live metrics against labels.
+pub fn summary_ui(ui: &mut Ui, state: &AppState) {
+    let Some(data) = &state.data else {
+        ui.label("No dataset loaded.");
+        return;
+    };
+    let ds = &data.ds;
+    ui.horizontal_wrapped(|ui| {
+        ui.label(RichText::new(data.name()).strong());
+        ui.separator();
+        ui.label(format!("task {}", ds.layout().task.name()));
+        ui.label(format!("layout {}", ds.layout().name()));
+        ui.label(format!("{} episodes", ds.n_episodes()));
+        ui.label(format!("{} transitions", ds.n_transitions()));
+        ui.separator();
+        let s = &state.selection.summary;
+        ui.label(
+            RichText::new(format!(
+                "selected {} episodes · {} transitions · mean return {:.1}",
+                s.episodes, s.transitions, s.mean_return
+            ))
+            .color(palette::SELECTED),
+        )
+        .on_hover_text("Episodes whose confidence reaches theta_conf, plus manual overrides");
+        if let Some(c) = &s.confusion {
+            ui.separator();
+            ui.label(format!(
+                "precision {}  recall {}  accuracy {}",
+                percent(c.precision()),
+                percent(c.recall()),
+                percent(c.accuracy())
+            ))
+            .on_hover_text(format!(
+                "Against the labels: TP {} FP {} TN {} FN {}",
+                c.tp, c.fp, c.tn, c.r#fn
+            ));
+        }
+        if !state.overrides.is_empty() {
+            ui.separator();
+            ui.label(format!("{} overrides", state.overrides.len()));
+        }
+    });
+}
+
+/// theta_conf: slider, numeric field, adaptive button; colouring; overrides.
+pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
+    ui.heading("Threshold");
+    let has_conf = state.data.as_ref().is_some_and(|d| d.confidence.is_some());
+    ui.add_enabled_ui(has_conf, |ui| {
+        let mut theta = state.theta;
+        let slider = ui.add(
+            egui::Slider::new(&mut theta, 0.0..=1.0)
+                .text("theta_conf")
+                .fixed_decimals(3),
+        );
+        if slider.changed() {
+            out.push(Command::SetTheta(theta));
+        }
+        ui.horizontal(|ui| {
+            let mut t = state.theta;
+            if ui
+                .add(
+                    egui::DragValue::new(&mut t)
+                        .range(0.0..=1.0)
+                        .speed(0.001)
+                        .fixed_decimals(3),
+                )
+                .changed()
+            {
+                out.push(Command::SetTheta(t));
+            }
+            if ui
+                .button("Adaptive")
+                .on_hover_text("The last valley of the confidence histogram, capped at 0.96")
+                .clicked()
+            {
+                out.push(Command::AdaptiveTheta);
+            }
+        });
+    });
+    if !has_conf {
+        ui.weak("No confidences yet: run the filter or open a result.");
+    }
+    ui.horizontal(|ui| {
+        ui.label("Colour by");
+        let has_labels = state.data.as_ref().is_some_and(|d| d.expert.is_some());
+        if ui
+            .selectable_label(state.colouring == Colouring::Selection, "selection")
+            .clicked()
+        {
+            out.push(Command::SetColouring(Colouring::Selection));
+        }
+        if ui
+            .add_enabled(
+                has_labels,
+                egui::Button::selectable(state.colouring == Colouring::Label, "label"),
+            )
+            .clicked()
+        {
+            out.push(Command::SetColouring(Colouring::Label));
+        }
+    });
+    if !state.overrides.is_empty() && ui.button("Clear overrides").clicked() {
+        out.push(Command::ClearOverrides);
+    }
+}
+
+/// Bars of a histogram at the bin centres.
+fn bars(counts: &[u32], centre: impl Fn(usize) -> f64, width: f64) -> Vec<Bar> {
+    counts
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| Bar::new(centre(i), f64::from(c)).width(width))
+        .collect()
+}
+
+/// The return histogram: all episodes, the selection overlaid, or ground truth.
+pub fn return_histogram_ui(ui: &mut Ui, state: &AppState) {
+    let Some(bins) = state.selection.return_bins else {
+        return;
+    };
+    let s = &state.selection;
+    let w = bins.width();
+    let centre = |i| bins.centre(i);
+    Plot::new("return_histogram")
+        .legend(Legend::default())
+        .x_axis_label("episode return")
+        .y_axis_label("episodes")
+        .allow_scroll(false)
+        .show(ui, |plot_ui| {
+            if state.colouring == Colouring::Label && !s.returns_expert.is_empty() {
+                let other: Vec<u32> = s
+                    .returns_all
+                    .iter()
+                    .zip(&s.returns_expert)
+                    .map(|(a, e)| a - e)
+                    .collect();
+                let experts = BarChart::new("expert (label)", bars(&s.returns_expert, centre, w))
+                    .color(palette::EXPERT);
+                let others = BarChart::new("other (label)", bars(&other, centre, w))
+                    .color(palette::OTHER)
+                    .stack_on(&[&experts]);
+                plot_ui.bar_chart(experts);
+                plot_ui.bar_chart(others);
+            } else {
+                plot_ui.bar_chart(
+                    BarChart::new("all", bars(&s.returns_all, centre, w)).color(palette::ALL),
+                );
+            }
+            plot_ui.bar_chart(
+                BarChart::new("selected", bars(&s.returns_selected, centre, w * 0.6))
+                    .color(palette::SELECTED),
+            );
+        });
+}
+
+/// The confidence histogram; theta_conf is a line the user drags (or clicks) on the plot.
+pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
+    let s = &state.selection;
+    if s.confidence_all.is_empty() {
+        ui.centered_and_justified(|ui| ui.weak("No confidences: run the filter or open a result."));
+        state.theta_handle = None;
+        return;
+    }
+    let b = CONFIDENCE_BINS;
+    let w = b.width();
+    let centre = |i| b.centre(i);
+    let theta = state.theta;
+    let label_mode = state.colouring == Colouring::Label && !s.confidence_expert.is_empty();
+    let response = Plot::new("confidence_histogram")
+        .legend(Legend::default())
+        .x_axis_label("confidence = mean p(expert)  (drag to set theta_conf)")
+        .y_axis_label("episodes")
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .allow_double_click_reset(false)
+        .include_x(0.0)
+        .include_x(1.0)
+        .include_y(0.0)
+        .show(ui, |plot_ui| {
+            if label_mode {
+                let other: Vec<u32> = s
+                    .confidence_all
+                    .iter()
+                    .zip(&s.confidence_expert)
+                    .map(|(a, e)| a - e)
+                    .collect();
+                let experts =
+                    BarChart::new("expert (label)", bars(&s.confidence_expert, centre, w))
+                        .color(palette::EXPERT);
+                let others = BarChart::new("other (label)", bars(&other, centre, w))
+                    .color(palette::OTHER)
+                    .stack_on(&[&experts]);
+                plot_ui.bar_chart(experts);
+                plot_ui.bar_chart(others);
+            } else {
+                plot_ui.bar_chart(
+                    BarChart::new("all", bars(&s.confidence_all, centre, w)).color(palette::ALL),
+                );
+            }
+            plot_ui.bar_chart(
+                BarChart::new("selected", bars(&s.confidence_selected, centre, w * 0.6))
+                    .color(palette::SELECTED),
+            );
+            plot_ui.vline(
+                VLine::new(format!("theta_conf {theta:.3}"), theta)
+                    .color(palette::THETA)
+                    .width(2.5),
+            );
+            let r = plot_ui.response();
+            let dragging = r.dragged() || r.clicked() || r.drag_started() || r.drag_stopped();
+            let new_theta = if dragging {
+                plot_ui.pointer_coordinate().map(|p| p.x.clamp(0.0, 1.0))
+            } else {
+                None
+            };
+            let t = plot_ui.transform();
+            let x0 = t.position_from_point_x(0.0);
+            let x1 = t.position_from_point_x(1.0);
+            (new_theta, x0, x1)
+        });
+    let (new_theta, x0, x1) = response.inner;
+    state.theta_handle = Some(super::state::ThetaHandle {
+        x_at_0: x0,
+        x_at_1: x1,
+        y_mid: response.response.rect.center().y,
+    });
+    if let Some(t) = new_theta
+        && (t - theta).abs() > f64::EPSILON
+    {
+        out.push(Command::SetTheta(t));
+    }
+    if response.response.hovered() {
+        ui.ctx().set_cursor_icon(egui::CursorIcon::ResizeHorizontal);
+    }
+}
+
+/// Return against confidence, one point per episode, coloured by selection or label.
+pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
+    let Some(data) = &state.data else { return };
+    let Some(conf) = &data.confidence else {
+        ui.centered_and_justified(|ui| ui.weak("No confidences to plot."));
+        return;
+    };
+    let mut groups: [Vec<[f64; 2]>; 2] = [Vec::new(), Vec::new()];
+    for (i, (&c, &r)) in conf.iter().zip(&data.returns).enumerate() {
+        let hot = match (state.colouring, &data.expert) {
+            (Colouring::Label, Some(e)) => e[i],
+            _ => state.selection.mask.get(i).copied().unwrap_or(false),
+        };
+        groups[usize::from(hot)].push([c, r]);
+    }
+    let (names, colours) = match (state.colouring, &data.expert) {
+        (Colouring::Label, Some(_)) => (
+            ["other (label)", "expert (label)"],
+            [palette::OTHER, palette::EXPERT],
+        ),
+        _ => (
+            ["not selected", "selected"],
+            [palette::ALL, palette::SELECTED],
+        ),
+    };
+    let focus = state.playback.episode;
+    let response = Plot::new("scatter")
+        .legend(Legend::default())
+        .x_axis_label("confidence")
+        .y_axis_label("return")
+        .include_x(0.0)
+        .include_x(1.0)
+        .show(ui, |plot_ui| {
+            for k in 0..2 {
+                plot_ui.points(
+                    Points::new(names[k], PlotPoints::from(std::mem::take(&mut groups[k])))
+                        .color(colours[k])
+                        .radius(2.5),
+                );
+            }
+            if let Some(e) = focus {
+                plot_ui.points(
+                    Points::new(
+                        "focused",
+                        PlotPoints::from(vec![[conf[e], data.returns[e]]]),
+                    )
+                    .color(Color32::WHITE)
+                    .radius(5.0)
+                    .filled(false),
+                );
+            }
+            plot_ui.vline(
+                VLine::new("theta_conf", state.theta)
+                    .color(palette::THETA)
+                    .width(2.0),
+            );
+            if plot_ui.response().clicked() {
+                plot_ui.pointer_coordinate()
+            } else {
+                None
+            }
+        });
+    // A click focuses the nearest episode (in plot units scaled to the view).
+    if let Some(p) = response.inner {
+        let bounds = response.transform.bounds();
+        let sx = bounds.width().max(f64::EPSILON);
+        let sy = bounds.height().max(f64::EPSILON);
+        let nearest = conf
+            .iter()
+            .zip(&data.returns)
+            .enumerate()
+            .map(|(i, (&c, &r))| (i, ((c - p.x) / sx).powi(2) + ((r - p.y) / sy).powi(2)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((i, _)) = nearest {
+            out.push(Command::Focus(i));
+        }
+    }
+}
+
+fn sort_header(ui: &mut Ui, state: &AppState, column: SortColumn, title: &str, out: &mut Commands) {
+    let arrow = if state.table.sort == column {
+        if state.table.ascending { " ^" } else { " v" }
+    } else {
+        ""
+    };
+    if ui
+        .add(egui::Button::new(RichText::new(format!("{title}{arrow}")).strong()).frame(false))
+        .on_hover_text("Sort")
+        .clicked()
+    {
+        out.push(Command::SortBy(column));
+    }
+}
+
+/// The episode table: virtualised rows, sortable, click to focus, overrides per row.
+pub fn table_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
+    let Some(data) = &state.data else { return };
+    let has_conf = data.confidence.is_some();
+    let has_labels = data.policy.is_some();
+    let row_height = 20.0;
+    let scroll_to = state.table.scroll_to.take();
+    let mut table = TableBuilder::new(ui)
+        .id_salt("episodes")
+        .striped(true)
+        .resizable(true)
+        .sense(egui::Sense::click())
+        .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
+        .column(Column::exact(52.0))
+        .column(Column::exact(70.0))
+        .column(Column::exact(52.0))
+        .column(Column::exact(60.0))
+        .column(Column::exact(80.0))
+        .column(Column::exact(60.0))
+        .column(Column::initial(110.0).at_least(60.0))
+        .column(Column::exact(64.0))
+        .column(Column::remainder().at_least(120.0))
+        .min_scrolled_height(0.0);
+    if let Some(e) = scroll_to
+        && let Some(row) = state.table.order.iter().position(|&i| i == e)
+    {
+        table = table.scroll_to_row(row, Some(egui::Align::Center));
+    }
+    table
+        .header(22.0, |mut header| {
+            let cols = [
+                (SortColumn::Index, "#"),
+                (SortColumn::Return, "return"),
+                (SortColumn::Length, "steps"),
+                (SortColumn::Success, "success"),
+                (SortColumn::Confidence, "confidence"),
+                (SortColumn::Min, "min p"),
+                (SortColumn::Label, "label"),
+                (SortColumn::Selected, "selected"),
+            ];
+            for (c, title) in cols {
+                header.col(|ui| sort_header(ui, state, c, title, out));
+            }
+            header.col(|ui| {
+                ui.strong("override");
+            });
+        })
+        .body(|body| {
+            body.rows(row_height, state.table.order.len(), |mut row| {
+                let e = state.table.order[row.index()];
+                let selected = state.selection.mask.get(e).copied().unwrap_or(false);
+                row.set_selected(state.playback.episode == Some(e));
+                row.col(|ui| {
+                    ui.label(data.file_index(e).to_string());
+                });
+                row.col(|ui| {
+                    ui.label(format!("{:.1}", data.returns[e]));
+                });
+                row.col(|ui| {
+                    ui.label(data.lens[e].to_string());
+                });
+                row.col(|ui| {
+                    ui.label(if data.success[e] { "yes" } else { "no" });
+                });
+                row.col(|ui| {
+                    if has_conf {
+                        let c = data.confidence.as_ref().map_or(f64::NAN, |c| c[e]);
+                        ui.label(format!("{c:.4}"));
+                    } else {
+                        ui.weak("–");
+                    }
+                });
+                row.col(|ui| {
+                    match data.confidence_min.as_ref() {
+                        Some(m) => ui.label(format!("{:.3}", m[e])),
+                        None => ui.weak("–"),
+                    };
+                });
+                row.col(|ui| {
+                    if has_labels {
+                        let p = data.policy.as_ref().map_or("", |p| p[e].as_str());
+                        let expert = data.expert.as_ref().is_some_and(|x| x[e]);
+                        ui.label(RichText::new(p).color(if expert {
+                            palette::EXPERT
+                        } else {
+                            palette::OTHER
+                        }));
+                    } else {
+                        ui.weak("–");
+                    }
+                });
+                row.col(|ui| {
+                    if selected {
+                        ui.label(RichText::new("yes").color(palette::SELECTED));
+                    } else {
+                        ui.weak("no");
+                    }
+                });
+                row.col(|ui| {
+                    let current = state.overrides.get(&e).copied();
+                    for (value, text) in [
+                        (None, "auto"),
+                        (Some(true), "include"),
+                        (Some(false), "exclude"),
+                    ] {
+                        if ui.selectable_label(current == value, text).clicked() && current != value
+                        {
+                            out.push(Command::SetOverride(e, value));
+                        }
+                    }
+                });
+                if row.response().clicked() {
+                    out.push(Command::Focus(e));
+                }
+            });
+        });
+}
+
+/// The focused episode over time: reward and per-step p(expert), with a scrub cursor.
+pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
+    let (Some(data), Some(e)) = (&state.data, state.playback.episode) else {
+        ui.weak("Click an episode in the table or the scatter plot.");
+        return;
+    };
+    let ds = &data.ds;
+    let ep = ds.episodes()[e];
+    let rewards = &ds.rewards()[ep.rows()];
+    let step = state.playback.step.min(ep.len.saturating_sub(1));
+    ui.horizontal(|ui| {
+        let play = if state.playback.playing {
+            "Pause"
+        } else {
+            "Play"
+        };
+        if ui.button(play).on_hover_text("Space").clicked() {
+            out.push(Command::TogglePlay);
+        }
+        if ui
+            .button("< Prev")
+            .on_hover_text("Previous episode (Up / P)")
+            .clicked()
+        {
+            out.push(Command::StepFocus(-1));
+        }
+        if ui
+            .button("Next >")
+            .on_hover_text("Next episode (Down / N)")
+            .clicked()
+        {
+            out.push(Command::StepFocus(1));
+        }
+        let mut s = step;
+        if ui
+            .add(egui::Slider::new(&mut s, 0..=ep.len.saturating_sub(1)).text("step"))
+            .changed()
+        {
+            out.push(Command::SetStep(s));
+        }
+        ui.label(format!(
+            "t = {:.2} s",
+            step as f32 * sift::trifinger::STEP_DT_S
+        ));
+    });
+    let mut info = format!(
+        "episode {}  return {:.1}  {}",
+        data.file_index(e),
+        data.returns[e],
+        if data.success[e] {
+            "success"
+        } else {
+            "no success"
+        }
+    );
+    if let Some(c) = &data.confidence {
+        info.push_str(&format!("  confidence {:.4}", c[e]));
+    }
+    if let Some(p) = &data.policy {
+        info.push_str(&format!("  label {}", p[e]));
+    }
+    if let Some(&o) = state.overrides.get(&e) {
+        info.push_str(if o { "  (forced in)" } else { "  (forced out)" });
+    }
+    ui.label(info);
+    let probabilities = data.episode_probabilities(e);
+    let response = Plot::new("episode_detail")
+        .legend(Legend::default())
+        .x_axis_label("step")
+        .include_y(0.0)
+        .include_y(1.0)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .height(ui.available_height().min(180.0))
+        .show(ui, |plot_ui| {
+            let r: PlotPoints = rewards
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| [i as f64, f64::from(v)])
+                .collect();
+            plot_ui.line(Line::new("reward", r).color(palette::EXPERT));
+            if let Some(p) = probabilities {
+                let p: PlotPoints = p
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| [i as f64, f64::from(v)])
+                    .collect();
+                plot_ui.line(Line::new("p(expert)", p).color(palette::SELECTED));
+            }
+            plot_ui.vline(VLine::new("cursor", step as f64).color(palette::THETA));
+            let r = plot_ui.response();
+            if r.dragged() || r.clicked() {
+                plot_ui.pointer_coordinate().map(|p| p.x)
+            } else {
+                None
+            }
+        });
+    if let Some(x) = response.inner {
+        out.push(Command::SetStep(
+            x.round().clamp(0.0, (ep.len - 1) as f64) as usize
+        ));
+    }
+    if probabilities.is_none() && data.confidence.is_some() {
+        ui.weak("Per-step p(expert) is not stored with this result.");
+    }
+}
+
+/// The background jobs: filter (with its settings) and export (with its settings).
+pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut Commands) {
+    ui.heading("Filter");
+    let form = &state.filter_form;
+    match &jobs.filter {
+        Some((status, fraction)) => {
+            ui.label(status);
+            ui.add(egui::ProgressBar::new(fraction.unwrap_or(0.0)).show_percentage());
+            if ui.button("Cancel filter").clicked() {
+                out.push(Command::CancelFilter);
+            }
+        }
+        None => {
+            let mut f = form.clone();
+            ui.horizontal(|ui| {
+                ui.label("epochs");
+                ui.add(egui::DragValue::new(&mut f.epochs).range(1..=200));
+                ui.label("turns");
+                ui.add(egui::DragValue::new(&mut f.max_turns).range(1..=20));
+            });
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut f.adaptive, "adaptive");
+                ui.add_enabled(
+                    !f.adaptive,
+                    egui::DragValue::new(&mut f.theta)
+                        .range(0.0..=1.0)
+                        .speed(0.01)
+                        .prefix("theta "),
+                );
+            });
+            ui.checkbox(
+                &mut f.real_negatives,
+                "real negatives (least confident episodes)",
+            );
+            if &f != form {
+                out.push(Command::EditFilter(f));
+            }
+            if ui
+                .add_enabled(state.data.is_some(), egui::Button::new("Run filter"))
+                .on_hover_text("Train the classifier in the background; views update each turn")
+                .clicked()
+            {
+                out.push(Command::RunFilter);
+            }
+        }
+    }
+    ui.separator();
+    ui.heading("Export");
+    let n = state.selection.summary.episodes;
+    match &jobs.export {
+        Some((status, fraction)) => {
+            ui.label(status);
+            ui.add(egui::ProgressBar::new(fraction.unwrap_or(0.0)).show_percentage());
+            if ui.button("Cancel export").clicked() {
+                out.push(Command::CancelExport);
+            }
+        }
+        None => {
+            let mut f = state.export_form.clone();
+            ui.horizontal(|ui| {
+                ui.radio_value(&mut f.format, ExportFormat::V1, "v1 .zarr");
+                ui.radio_value(&mut f.format, ExportFormat::Npz, ".npz");
+            });
+            ui.checkbox(&mut f.augment, "x3 with the -120 / -240 copies");
+            ui.checkbox(&mut f.overwrite, "replace an existing target");
+            ui.horizontal(|ui| {
+                ui.add(
+                    egui::TextEdit::singleline(&mut f.path)
+                        .hint_text("target path")
+                        .desired_width(170.0),
+                );
+                if ui.button("…").on_hover_text("Choose the target").clicked() {
+                    out.push(Command::BrowseExport);
+                }
+            });
+            if f != state.export_form {
+                out.push(Command::EditExport(f.clone()));
+            }
+            let x = if f.augment { 3 } else { 1 };
+            let ready = state.data.is_some() && n > 0 && !f.path.trim().is_empty();
+            if ui
+                .add_enabled(
+                    ready,
+                    egui::Button::new(format!("Export {} episodes", n * x)),
+                )
+                .clicked()
+            {
+                out.push(Command::Export);
+            }
+        }
+    }
+}
+
+/// The newest status lines.
+pub fn log_ui(ui: &mut Ui, state: &AppState) {
+    for line in state.log.iter().rev().take(3) {
+        let colour = match line.level {
+            Level::Info => ui.visuals().text_color(),
+            Level::Warning => Color32::from_rgb(240, 190, 60),
+            Level::Error => Color32::from_rgb(240, 90, 80),
+        };
+        ui.label(RichText::new(&line.text).color(colour));
+    }
+}

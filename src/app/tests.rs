@@ -1,0 +1,305 @@
+//! Click-through tests of the app with egui_kittest (no GPU: egui runs headless and the tests
+//! read the accessibility tree and the state).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+
+use super::state::{Command, LoadRequest};
+use super::{SiftApp, ViewOptions};
+use sift::export::ExportFormat;
+use sift::selection::SelectionView;
+
+fn sample() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample.zarr")
+}
+
+fn harness(open: Option<LoadRequest>) -> Harness<'static, SiftApp> {
+    let app = SiftApp::new(
+        &ViewOptions {
+            open,
+            ..ViewOptions::default()
+        },
+        None,
+    );
+    Harness::builder()
+        .with_size(egui::vec2(1600.0, 1000.0))
+        .build_ui_state(|ui, app: &mut SiftApp| app.show(ui), app)
+}
+
+/// Steps frames until `done` holds (background jobs need real time).
+fn run_until(h: &mut Harness<'_, SiftApp>, what: &str, done: impl Fn(&SiftApp) -> bool) {
+    let start = Instant::now();
+    while !done(h.state()) {
+        h.step();
+        std::thread::sleep(Duration::from_millis(5));
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "timed out waiting for {what}; log: {:?}",
+            h.state().state.log
+        );
+    }
+    // Let the views catch up with the new state.
+    h.run_steps(3);
+}
+
+fn loaded_sample() -> Harness<'static, SiftApp> {
+    let mut h = harness(Some(LoadRequest {
+        dataset: sample(),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h, "the sample to load", |a| a.state.data.is_some());
+    h
+}
+
+/// What the core computes for the app's current theta and overrides.
+fn core_view(app: &SiftApp) -> SelectionView {
+    let data = app.state.data.as_ref().unwrap();
+    let mut view = SelectionView::default();
+    view.update(&data.columns(), app.state.theta, &app.state.overrides);
+    view
+}
+
+#[test]
+fn the_sample_opens_with_its_result_and_labels() {
+    let h = loaded_sample();
+    let app = h.state();
+    let data = app.state.data.as_ref().unwrap();
+    assert_eq!(data.ds.n_episodes(), 40);
+    assert!(
+        data.confidence.is_some(),
+        "the shipped result is opened with the sample"
+    );
+    assert!(
+        data.expert.is_some(),
+        "the labels sidecar is opened with the sample"
+    );
+    assert!(
+        data.step_probabilities.is_some(),
+        "per-step curves are shipped too"
+    );
+    assert_eq!(app.state.theta, data.filter.as_ref().unwrap().theta_conf);
+    // The summary bar shows the same numbers as the core.
+    let core = core_view(app);
+    assert_eq!(app.state.selection, core);
+    let text = format!("selected {} episodes", core.summary.episodes);
+    assert!(
+        h.query_by_label_contains(&text).is_some(),
+        "summary shows '{text}'"
+    );
+    let c = core.summary.confusion.unwrap();
+    let metrics = format!("precision {:.1}%", 100.0 * c.precision());
+    assert!(
+        h.query_by_label_contains(&metrics).is_some(),
+        "summary shows '{metrics}'"
+    );
+}
+
+#[test]
+fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
+    let mut h = loaded_sample();
+    let before = h.state().state.selection.summary.episodes;
+    let handle = h
+        .state()
+        .state
+        .theta_handle
+        .expect("the confidence plot is drawn");
+    let start = egui::pos2(handle.x_of(h.state().state.theta), handle.y_mid);
+    let target_theta = 0.999;
+    let end = egui::pos2(handle.x_of(target_theta), handle.y_mid);
+    h.hover_at(start);
+    h.step();
+    h.drag_at(start);
+    h.step();
+    for k in 1..=5 {
+        h.hover_at(start + (end - start) * (k as f32 / 5.0));
+        h.step();
+    }
+    h.drop_at(end);
+    h.step();
+    let app = h.state();
+    let theta = app.state.theta;
+    // One pixel of the plot is about 0.002 of confidence.
+    assert!((theta - target_theta).abs() < 0.01, "theta {theta}");
+    let core = core_view(app);
+    assert_eq!(
+        app.state.selection, core,
+        "selection, histograms and summary match the core"
+    );
+    let conf = app
+        .state
+        .data
+        .as_ref()
+        .unwrap()
+        .confidence
+        .as_ref()
+        .unwrap();
+    let expected = conf.iter().filter(|&&c| c >= theta).count();
+    assert_eq!(core.summary.episodes, expected);
+    assert!(
+        expected < before,
+        "a higher theta selects fewer ({expected} vs {before})"
+    );
+    let bars: u32 = app.state.selection.confidence_selected.iter().sum();
+    assert_eq!(
+        bars as usize, expected,
+        "the selected bars hold the selected episodes"
+    );
+    let returns_bars: u32 = app.state.selection.returns_selected.iter().sum();
+    assert_eq!(returns_bars as usize, expected);
+    // The views drawn in the next frame show the new numbers.
+    h.step();
+    let text = format!("selected {expected} episodes");
+    assert!(
+        h.query_by_label_contains(&text).is_some(),
+        "summary shows '{text}'"
+    );
+}
+
+#[test]
+fn overrides_and_table_sorting() {
+    let mut h = loaded_sample();
+    h.state_mut().push(Command::SetTheta(1.0));
+    h.run_steps(2);
+    assert_eq!(h.state().state.selection.summary.episodes, 0);
+    // Include episode 5 by its row's button.
+    h.state_mut().push(Command::SetOverride(5, Some(true)));
+    h.run_steps(2);
+    assert!(h.state().state.selection.mask[5]);
+    assert_eq!(h.state().state.selection.summary.episodes, 1);
+    // Sort by confidence, best first.
+    h.get_by_label("confidence").click();
+    h.run_steps(2);
+    let app = h.state();
+    let conf = app
+        .state
+        .data
+        .as_ref()
+        .unwrap()
+        .confidence
+        .as_ref()
+        .unwrap();
+    let order = &app.state.table.order;
+    assert_eq!(order.len(), 40);
+    assert!(
+        order.windows(2).all(|w| conf[w[0]] >= conf[w[1]]),
+        "descending confidence"
+    );
+    // Keyboard: next episode focuses the first row.
+    h.key_press(egui::Key::N);
+    h.run_steps(2);
+    assert_eq!(
+        h.state().state.playback.episode,
+        Some(h.state().state.table.order[0])
+    );
+    assert_eq!(
+        h.state().state.cache.episode,
+        h.state().state.playback.episode
+    );
+}
+
+fn export_to(h: &mut Harness<'_, SiftApp>, target: &Path, format: ExportFormat, augment: bool) {
+    let mut form = h.state().state.export_form.clone();
+    form.path = target.display().to_string();
+    form.format = format;
+    form.augment = augment;
+    h.state_mut().push(Command::EditExport(form));
+    h.run_steps(2);
+}
+
+#[test]
+fn export_job_writes_a_dataset_that_loads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("selected.zarr");
+    let mut h = loaded_sample();
+    export_to(&mut h, &target, ExportFormat::V1, true);
+    let n_selected = h.state().state.selection.summary.episodes;
+    assert!(n_selected > 0);
+    // The export button of the jobs panel.
+    h.get_by_label(&format!("Export {} episodes", 3 * n_selected))
+        .click();
+    h.step();
+    run_until(&mut h, "the export to finish", |a| {
+        a.export.is_none() && !a.pending.contains(&Command::Export)
+    });
+    let log = &h.state().state.log;
+    assert!(
+        log.iter().any(|l| l.text.starts_with("exported")),
+        "{log:?}"
+    );
+    let back = sift::formats::read(&target, &sift::formats::ReadOptions::default()).unwrap();
+    assert_eq!(back.n_episodes(), 3 * n_selected);
+    let data = h.state().state.data.as_ref().unwrap();
+    let selected_rows: usize = (0..40)
+        .filter(|&e| h.state().state.selection.mask[e])
+        .map(|e| data.lens[e])
+        .sum();
+    assert_eq!(back.n_transitions(), 3 * selected_rows);
+    // The labels came along.
+    assert!(sift::formats::labels_sidecar(&target).is_file());
+}
+
+#[test]
+fn cancelling_an_export_leaves_nothing_at_the_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("cancelled.npz");
+    let mut h = loaded_sample();
+    // Select everything so that the export has many chunks to cancel between.
+    h.state_mut().push(Command::SetTheta(0.0));
+    h.run_steps(2);
+    export_to(&mut h, &target, ExportFormat::Npz, true);
+    // Start and cancel in the same frame: the job sees the flag at its first chunk.
+    h.state_mut().push(Command::Export);
+    h.state_mut().push(Command::CancelExport);
+    h.step();
+    run_until(&mut h, "the export to stop", |a| a.export.is_none());
+    let log = &h.state().state.log;
+    assert!(
+        log.iter().any(|l| l.text.contains("export cancelled")),
+        "{log:?}"
+    );
+    assert!(!target.exists(), "nothing at the target");
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(leftovers.is_empty(), "no temporary files: {leftovers:?}");
+}
+
+#[test]
+fn saving_the_selection_keeps_theta_and_overrides() {
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("mine.json");
+    let mut h = loaded_sample();
+    h.state_mut().push(Command::SetTheta(0.9));
+    h.state_mut().push(Command::SetOverride(2, Some(true)));
+    h.state_mut().push(Command::SaveResult(saved.clone()));
+    h.run_steps(2);
+    let before = h.state().state.selection.mask.clone();
+    assert!(sift::formats::result::steps_sidecar(&saved).is_file());
+    // Reopen the dataset with the saved result.
+    let mut h2 = harness(Some(LoadRequest {
+        dataset: sample(),
+        result: Some(saved),
+        labels: None,
+    }));
+    run_until(&mut h2, "the reload", |a| a.state.data.is_some());
+    let app = h2.state();
+    assert_eq!(app.state.theta, 0.9);
+    assert_eq!(app.state.overrides.get(&2), Some(&true));
+    assert_eq!(app.state.selection.mask, before);
+}
+
+#[test]
+fn a_broken_dataset_is_reported_not_fatal() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(Some(LoadRequest {
+        dataset: dir.path().join("missing.zarr"),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h, "the failure", |a| {
+        a.load.is_none() && !a.state.log.is_empty()
+    });
+    let log = &h.state().state.log;
+    assert!(log[0].text.contains("missing.zarr"), "{log:?}");
+    assert!(h.state().state.data.is_none());
+}

@@ -1,0 +1,61 @@
+//! `sift view`: the desktop app on a dataset (the default command opens the built-in sample).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+
+use crate::app::{self, ViewOptions, state::LoadRequest};
+
+/// Arguments of `sift view`.
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// The dataset (default: the built-in sample).
+    pub dataset: Option<PathBuf>,
+    /// A filter result or selection (default: `<stem>.result.json` beside the dataset).
+    #[arg(long)]
+    pub result: Option<PathBuf>,
+    /// Ground-truth labels (default: `<stem>.labels.csv` beside the dataset).
+    #[arg(long)]
+    pub labels: Option<PathBuf>,
+    /// Render once loaded, save a PNG here and exit (works under Xvfb).
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Window size in points, as WIDTHxHEIGHT.
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<[f32; 2]>,
+    /// Focus this episode (file index) once loaded.
+    #[arg(long)]
+    pub focus: Option<usize>,
+    /// Start with the -120 and -240 degree copies shown in the 3D view.
+    #[arg(long)]
+    pub rotations: bool,
+}
+
+fn parse_size(s: &str) -> Result<[f32; 2], String> {
+    let (w, h) = s
+        .split_once('x')
+        .ok_or_else(|| format!("'{s}' is not WIDTHxHEIGHT"))?;
+    let w: f32 = w.parse().map_err(|_| format!("'{w}' is not a width"))?;
+    let h: f32 = h.parse().map_err(|_| format!("'{h}' is not a height"))?;
+    Ok([w, h])
+}
+
+/// Runs `sift view`.
+pub fn run(args: &ViewArgs) -> Result<ExitCode> {
+    let dataset = args.dataset.clone().unwrap_or_else(super::sample_path);
+    let options = ViewOptions {
+        open: Some(LoadRequest {
+            dataset,
+            result: args.result.clone(),
+            labels: args.labels.clone(),
+        }),
+        screenshot: args.screenshot.clone(),
+        size: args.size,
+        focus: args.focus,
+        show_rotated: args.rotations,
+    };
+    app::run(options)?;
+    Ok(ExitCode::SUCCESS)
+}

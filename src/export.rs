@@ -1,0 +1,287 @@
+//! Export: the selected episodes of a dataset, optionally with their -120 and -240 degree
+//! copies, written for BC training in the official v1 format or as a D4RL-style `.npz`.
+//!
+//! Every export streams from the loaded dataset (the subset and its rotations are computed one
+//! chunk at a time, never materialised), reports progress after each chunk, stops when the
+//! progress callback returns an error (cancel), and writes to a temporary sibling that is
+//! renamed into place only when complete: the target holds nothing or a whole dataset.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::dataset::labels::Labels;
+use crate::dataset::{ACTION_DIM, Dataset, RowSource, Tiled};
+use crate::error::{Result, SiftError};
+use crate::formats::{self, Overwrite, ProgressFn, WriteOptions, atomic};
+use crate::symmetry::Augmented;
+
+/// The file format of an export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum ExportFormat {
+    /// The official on-disk format (Zarr v2 inside LMDB), readable by `trifinger_rl_datasets`.
+    V1,
+    /// A NumPy `.npz` with D4RL keys (`observations, actions, rewards, timeouts, terminals`) and
+    /// `episode_ends`.
+    Npz,
+}
+
+impl ExportFormat {
+    /// Short name (`zarr`, `npz`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ExportFormat::V1 => "zarr",
+            ExportFormat::Npz => "npz",
+        }
+    }
+
+    /// The usual file extension.
+    pub fn extension(self) -> &'static str {
+        match self {
+            ExportFormat::V1 => "zarr",
+            ExportFormat::Npz => "npz",
+        }
+    }
+}
+
+/// What to export.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportRequest {
+    /// Dataset episodes to write, in output order.
+    pub episodes: Vec<usize>,
+    /// Also write the two rotated copies (x3 the data).
+    pub augment: bool,
+    /// The output format.
+    pub format: ExportFormat,
+    /// What to do if the target exists.
+    pub overwrite: Overwrite,
+    /// Labels of the source: when given, the exported episodes' labels are written to the
+    /// target's sidecar (`<stem>.labels.csv`) after the dataset.
+    pub labels: Option<Labels>,
+}
+
+/// What an export wrote.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExportSummary {
+    /// Episodes written (x3 when augmented).
+    pub episodes: usize,
+    /// Transitions written.
+    pub transitions: usize,
+}
+
+/// Writes the requested episodes of `ds` to `target`.
+pub fn export(
+    ds: &Dataset,
+    request: &ExportRequest,
+    target: &Path,
+    progress: ProgressFn<'_>,
+) -> Result<ExportSummary> {
+    if let Some(&bad) = request.episodes.iter().find(|&&e| e >= ds.n_episodes()) {
+        return Err(SiftError::InvalidArgument(format!(
+            "episode {bad} is past the dataset's {} episodes",
+            ds.n_episodes()
+        )));
+    }
+    if request.episodes.is_empty() {
+        return Err(SiftError::Empty {
+            path: target.to_path_buf(),
+            what: "no episodes selected".into(),
+        });
+    }
+    let subset = Tiled::new(ds, request.episodes.clone());
+    let augmented;
+    let source: &dyn RowSource = if request.augment {
+        augmented = Augmented::new(&subset);
+        &augmented
+    } else {
+        &subset
+    };
+    match request.format {
+        ExportFormat::V1 => formats::write_v1(
+            source,
+            target,
+            &WriteOptions::like_source(ds.origin()),
+            request.overwrite,
+            progress,
+        )?,
+        ExportFormat::Npz => write_npz(source, target, request.overwrite, progress)?,
+    }
+    if let Some(labels) = &request.labels {
+        // Output episode order: the selection, repeated once per copy.
+        let copies = if request.augment { 3 } else { 1 };
+        let first = ds.origin().first_episode;
+        let order = (0..copies).flat_map(|_| request.episodes.iter().copied());
+        let (files, lens): (Vec<usize>, Vec<usize>) =
+            order.map(|e| (first + e, ds.episodes()[e].len)).unzip();
+        formats::write_text(
+            &formats::labels_sidecar(target),
+            &labels.to_csv_subset(&files, &lens),
+            request.overwrite,
+        )?;
+    }
+    Ok(ExportSummary {
+        episodes: source.episode_ends().len(),
+        transitions: source.n_rows(),
+    })
+}
+
+/// Fills a block of an f32 array from its first row.
+type FillFn<'a> = dyn Fn(usize, &mut [f32]) + 'a;
+
+/// Rows per block when streaming arrays into the `.npz`.
+const NPZ_BLOCK_ROWS: usize = 16_384;
+
+/// The `.npy` v1.0 header of a little-endian C-order array (padded to 64 bytes, as NumPy does).
+fn npy_header(descr: &str, shape: &[usize]) -> Vec<u8> {
+    let shape = match shape {
+        [n] => format!("({n},)"),
+        dims => format!(
+            "({})",
+            dims.iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
+    let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+    // magic (6) + version (2) + header length (2) + dict + newline: a multiple of 64.
+    let unpadded = 10 + dict.len() + 1;
+    dict.push_str(&" ".repeat(unpadded.next_multiple_of(64) - unpadded));
+    dict.push('\n');
+    let mut out = Vec::with_capacity(10 + dict.len());
+    out.extend_from_slice(b"\x93NUMPY\x01\x00");
+    out.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+    out.extend_from_slice(dict.as_bytes());
+    out
+}
+
+/// Streams a row source into a `.npz` (stored, not deflated: the arrays are mostly
+/// incompressible floats, and NumPy can then memory-map nothing but read it fast).
+pub fn write_npz(
+    source: &dyn RowSource,
+    target: &Path,
+    overwrite: Overwrite,
+    progress: ProgressFn<'_>,
+) -> Result<()> {
+    let n = source.n_rows();
+    let d = source.layout().obs_dim();
+    let ends = source.episode_ends();
+    if n == 0 || ends.is_empty() {
+        return Err(SiftError::Empty {
+            path: target.to_path_buf(),
+            what: "nothing to write".into(),
+        });
+    }
+    let blocks = n.div_ceil(NPZ_BLOCK_ROWS);
+    let total = 5 * blocks + 1;
+    let mut done = 0;
+    let werr = |e: zip::result::ZipError| SiftError::Write {
+        path: target.to_path_buf(),
+        message: e.to_string(),
+    };
+    let ioerr = |e: std::io::Error| SiftError::io(target, "writing", e);
+    atomic::write_file(target, overwrite, |file| {
+        let mut zip = zip::ZipWriter::new(std::io::BufWriter::with_capacity(1 << 20, file));
+        let options = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored)
+            .large_file(true);
+        let mut bytes: Vec<u8> = Vec::new();
+        // f32 arrays: observations, actions, rewards.
+        let float_arrays: [(&str, usize, &FillFn<'_>); 3] = [
+            ("observations", d, &|s, b| source.fill_obs(s, b)),
+            ("actions", ACTION_DIM, &|s, b| source.fill_actions(s, b)),
+            ("rewards", 1, &|s, b| source.fill_rewards(s, b)),
+        ];
+        let mut floats: Vec<f32> = Vec::new();
+        for (name, width, fill) in float_arrays {
+            zip.start_file(format!("{name}.npy"), options)
+                .map_err(werr)?;
+            let shape: &[usize] = if width == 1 { &[n] } else { &[n, width] };
+            zip.write_all(&npy_header("<f4", shape)).map_err(ioerr)?;
+            for b in 0..blocks {
+                let start = b * NPZ_BLOCK_ROWS;
+                let rows = NPZ_BLOCK_ROWS.min(n - start);
+                floats.clear();
+                floats.resize(rows * width, 0.0);
+                fill(start, &mut floats);
+                bytes.clear();
+                bytes.extend(floats.iter().flat_map(|v| v.to_le_bytes()));
+                zip.write_all(&bytes).map_err(ioerr)?;
+                done += 1;
+                progress(done, total)?;
+            }
+        }
+        // Booleans: timeouts as stored; terminals all false (a TriFinger episode only ends by
+        // its time limit).
+        let mut flags = Vec::new();
+        for name in ["timeouts", "terminals"] {
+            zip.start_file(format!("{name}.npy"), options)
+                .map_err(werr)?;
+            zip.write_all(&npy_header("|b1", &[n])).map_err(ioerr)?;
+            for b in 0..blocks {
+                let start = b * NPZ_BLOCK_ROWS;
+                let rows = NPZ_BLOCK_ROWS.min(n - start);
+                flags.clear();
+                flags.resize(rows, false);
+                if name == "timeouts" {
+                    source.fill_timeouts(start, &mut flags);
+                }
+                bytes.clear();
+                bytes.extend(flags.iter().map(|&f| u8::from(f)));
+                zip.write_all(&bytes).map_err(ioerr)?;
+                done += 1;
+                progress(done, total)?;
+            }
+        }
+        zip.start_file("episode_ends.npy", options).map_err(werr)?;
+        zip.write_all(&npy_header("<i8", &[ends.len()]))
+            .map_err(ioerr)?;
+        bytes.clear();
+        bytes.extend(ends.iter().flat_map(|v| v.to_le_bytes()));
+        zip.write_all(&bytes).map_err(ioerr)?;
+        if let Some(p) = source.provenance() {
+            // Which copy each episode is (0 raw, 1 = -120, 2 = -240) and its source episode.
+            zip.start_file("episode_rotation_k.npy", options)
+                .map_err(werr)?;
+            zip.write_all(&npy_header("|u1", &[p.len()]))
+                .map_err(ioerr)?;
+            let k: Vec<u8> = p.iter().map(|e| e.rotation.k() as u8).collect();
+            zip.write_all(&k).map_err(ioerr)?;
+            zip.start_file("episode_source.npy", options)
+                .map_err(werr)?;
+            zip.write_all(&npy_header("<i8", &[p.len()]))
+                .map_err(ioerr)?;
+            let s: Vec<u8> = p
+                .iter()
+                .flat_map(|e| (e.source_episode as i64).to_le_bytes())
+                .collect();
+            zip.write_all(&s).map_err(ioerr)?;
+        }
+        let writer = zip.finish().map_err(werr)?;
+        writer
+            .into_inner()
+            .map_err(|e| SiftError::io(target, "writing", e.into_error()))?;
+        done += 1;
+        progress(done, total)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn npy_headers_are_padded_like_numpy() {
+        let h = npy_header("<f4", &[3, 97]);
+        assert_eq!(h.len() % 64, 0);
+        assert_eq!(&h[..8], b"\x93NUMPY\x01\x00");
+        let text = std::str::from_utf8(&h[10..]).unwrap();
+        assert!(text.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 97), }"));
+        assert!(text.ends_with('\n'));
+        let one = npy_header("|b1", &[5]);
+        assert!(
+            std::str::from_utf8(&one[10..])
+                .unwrap()
+                .contains("'shape': (5,)")
+        );
+    }
+}

@@ -1,0 +1,395 @@
+//! The analyst's selection: the episodes whose confidence reaches theta_conf, corrected by
+//! manual include/exclude overrides, and every number the app derives from it (summary,
+//! confusion matrix against ground truth, histograms).
+//!
+//! The app recomputes all of this on every theta change, so it is written to be cheap: no
+//! allocation once the buffers exist, one pass over the episodes per quantity.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// One episode's selection as a file stores it (a file index).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SelectionEntry {
+    /// Episode index in the dataset file.
+    pub index: usize,
+    /// Whether it is selected.
+    pub selected: bool,
+}
+
+/// Manual overrides: episode index -> forced selection (true = include, false = exclude).
+pub type Overrides = BTreeMap<usize, bool>;
+
+/// Writes into `mask` whether each episode is selected: `confidence >= theta`, unless an
+/// override says otherwise. Episodes without a confidence (`None`) count as unselected.
+pub fn select_into(
+    confidence: Option<&[f64]>,
+    n_episodes: usize,
+    theta: f64,
+    overrides: &Overrides,
+    mask: &mut Vec<bool>,
+) {
+    mask.clear();
+    if let Some(c) = confidence {
+        mask.extend(c.iter().take(n_episodes).map(|&c| c >= theta));
+    }
+    mask.resize(n_episodes, false);
+    for (&index, &selected) in overrides.range(..n_episodes) {
+        mask[index] = selected;
+    }
+}
+
+/// An episode-level confusion matrix of a selection against ground-truth expert labels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Confusion {
+    /// Selected experts.
+    pub tp: usize,
+    /// Selected non-experts.
+    pub fp: usize,
+    /// Unselected non-experts.
+    pub tn: usize,
+    /// Unselected experts.
+    pub r#fn: usize,
+}
+
+impl Confusion {
+    /// Counts `selected` against `expert` (pairs beyond the shorter slice are ignored).
+    pub fn of(selected: &[bool], expert: &[bool]) -> Self {
+        let mut c = Confusion::default();
+        for (&s, &e) in selected.iter().zip(expert) {
+            match (s, e) {
+                (true, true) => c.tp += 1,
+                (true, false) => c.fp += 1,
+                (false, false) => c.tn += 1,
+                (false, true) => c.r#fn += 1,
+            }
+        }
+        c
+    }
+
+    /// Episodes selected.
+    pub fn selected(&self) -> usize {
+        self.tp + self.fp
+    }
+
+    /// TP / (TP + FP); 1 for an empty selection (it contains no mistake).
+    pub fn precision(&self) -> f64 {
+        if self.selected() == 0 {
+            1.0
+        } else {
+            self.tp as f64 / self.selected() as f64
+        }
+    }
+
+    /// TP / (TP + FN); 1 when there are no experts.
+    pub fn recall(&self) -> f64 {
+        let experts = self.tp + self.r#fn;
+        if experts == 0 {
+            1.0
+        } else {
+            self.tp as f64 / experts as f64
+        }
+    }
+
+    /// (TP + TN) / all.
+    pub fn accuracy(&self) -> f64 {
+        let n = self.tp + self.fp + self.tn + self.r#fn;
+        if n == 0 {
+            1.0
+        } else {
+            (self.tp + self.tn) as f64 / n as f64
+        }
+    }
+}
+
+/// What the summary bar shows of a selection.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Summary {
+    /// Episodes selected.
+    pub episodes: usize,
+    /// Transitions in the selected episodes.
+    pub transitions: usize,
+    /// Mean return of the selected episodes (0 when none).
+    pub mean_return: f64,
+    /// Against ground truth, when labels are known.
+    pub confusion: Option<Confusion>,
+}
+
+/// Summarises `mask` over episodes with the given returns and lengths.
+pub fn summarise(
+    mask: &[bool],
+    returns: &[f64],
+    lens: &[usize],
+    expert: Option<&[bool]>,
+) -> Summary {
+    let mut episodes = 0;
+    let mut transitions = 0;
+    let mut sum_return = 0.0;
+    for ((&s, &r), &len) in mask.iter().zip(returns).zip(lens) {
+        if s {
+            episodes += 1;
+            transitions += len;
+            sum_return += r;
+        }
+    }
+    Summary {
+        episodes,
+        transitions,
+        mean_return: if episodes > 0 {
+            sum_return / episodes as f64
+        } else {
+            0.0
+        },
+        confusion: expert.map(|e| Confusion::of(mask, e)),
+    }
+}
+
+/// Equal-width bins over a fixed range `[lo, hi]` (values outside are clamped into the end
+/// bins), so that the bars of a subset line up with the bars of the whole.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Binning {
+    /// Lower edge of the first bin.
+    pub lo: f64,
+    /// Upper edge of the last bin.
+    pub hi: f64,
+    /// Number of bins (at least 1).
+    pub n_bins: usize,
+}
+
+impl Binning {
+    /// Bins spanning the finite values of `values` (a unit range around a single value).
+    pub fn spanning(values: &[f64], n_bins: usize) -> Self {
+        let (lo, hi) = values
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        let (lo, hi) = if !lo.is_finite() {
+            (0.0, 1.0)
+        } else if hi - lo <= f64::EPSILON * lo.abs().max(1.0) {
+            (lo - 0.5, hi + 0.5)
+        } else {
+            (lo, hi)
+        };
+        Binning {
+            lo,
+            hi,
+            n_bins: n_bins.max(1),
+        }
+    }
+
+    /// Width of one bin.
+    pub fn width(&self) -> f64 {
+        (self.hi - self.lo) / self.n_bins as f64
+    }
+
+    /// The bin of `v`.
+    pub fn bin(&self, v: f64) -> usize {
+        let x = (v - self.lo) / self.width();
+        if x.is_nan() || x < 0.0 {
+            0
+        } else {
+            (x as usize).min(self.n_bins - 1)
+        }
+    }
+
+    /// Centre of bin `i`.
+    pub fn centre(&self, i: usize) -> f64 {
+        self.lo + (i as f64 + 0.5) * self.width()
+    }
+
+    /// Counts the values where `keep` holds into `counts` (resized to the bin count).
+    pub fn count_into(&self, values: &[f64], keep: impl Fn(usize) -> bool, counts: &mut Vec<u32>) {
+        counts.clear();
+        counts.resize(self.n_bins, 0);
+        for (i, &v) in values.iter().enumerate() {
+            if keep(i) {
+                counts[self.bin(v)] += 1;
+            }
+        }
+    }
+}
+
+/// The per-episode columns a selection is computed from.
+#[derive(Debug, Clone, Copy)]
+pub struct EpisodeColumns<'a> {
+    /// Return of each episode.
+    pub returns: &'a [f64],
+    /// Transitions of each episode.
+    pub lens: &'a [usize],
+    /// Classifier confidence, when a result is loaded.
+    pub confidence: Option<&'a [f64]>,
+    /// Ground truth, when labels are loaded.
+    pub expert: Option<&'a [bool]>,
+}
+
+/// Bins of the confidence histogram: 40 over [0, 1].
+pub const CONFIDENCE_BINS: Binning = Binning {
+    lo: 0.0,
+    hi: 1.0,
+    n_bins: 40,
+};
+
+/// Number of bins of the return histogram.
+pub const RETURN_BINS: usize = 40;
+
+/// Everything the views show that depends on theta and the overrides, recomputed in one call
+/// (buffers are reused, so a theta drag allocates nothing).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SelectionView {
+    /// Selected per episode.
+    pub mask: Vec<bool>,
+    /// The summary bar's numbers.
+    pub summary: Summary,
+    /// Bins of the return histogram (spanning all returns).
+    pub return_bins: Option<Binning>,
+    /// Return histogram: all episodes.
+    pub returns_all: Vec<u32>,
+    /// Return histogram: the selection.
+    pub returns_selected: Vec<u32>,
+    /// Return histogram: the ground-truth experts (empty without labels).
+    pub returns_expert: Vec<u32>,
+    /// Confidence histogram ([`CONFIDENCE_BINS`]): all episodes (empty without a result).
+    pub confidence_all: Vec<u32>,
+    /// Confidence histogram: the selection.
+    pub confidence_selected: Vec<u32>,
+    /// Confidence histogram: the ground-truth experts.
+    pub confidence_expert: Vec<u32>,
+}
+
+impl SelectionView {
+    /// Recomputes every field for `theta` and `overrides`.
+    pub fn update(&mut self, columns: &EpisodeColumns<'_>, theta: f64, overrides: &Overrides) {
+        let n = columns.returns.len();
+        select_into(columns.confidence, n, theta, overrides, &mut self.mask);
+        self.summary = summarise(&self.mask, columns.returns, columns.lens, columns.expert);
+        let bins = Binning::spanning(columns.returns, RETURN_BINS);
+        self.return_bins = Some(bins);
+        let mask = &self.mask;
+        bins.count_into(columns.returns, |_| true, &mut self.returns_all);
+        bins.count_into(columns.returns, |i| mask[i], &mut self.returns_selected);
+        match columns.expert {
+            Some(e) => bins.count_into(columns.returns, |i| e[i], &mut self.returns_expert),
+            None => self.returns_expert.clear(),
+        }
+        match columns.confidence {
+            Some(c) => {
+                let b = CONFIDENCE_BINS;
+                b.count_into(c, |_| true, &mut self.confidence_all);
+                b.count_into(c, |i| mask[i], &mut self.confidence_selected);
+                match columns.expert {
+                    Some(e) => b.count_into(c, |i| e[i], &mut self.confidence_expert),
+                    None => self.confidence_expert.clear(),
+                }
+            }
+            None => {
+                self.confidence_all.clear();
+                self.confidence_selected.clear();
+                self.confidence_expert.clear();
+            }
+        }
+    }
+}
+
+/// The theta_conf the app starts from: the result's own threshold, else the task default.
+pub fn clamp_theta(theta: f64) -> f64 {
+    if theta.is_finite() {
+        theta.clamp(0.0, 1.0)
+    } else {
+        0.5
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threshold_and_overrides() {
+        let c = [0.1, 0.5, 0.96, 0.99];
+        let mut overrides = Overrides::new();
+        let mut mask = Vec::new();
+        select_into(Some(&c), 4, 0.96, &overrides, &mut mask);
+        assert_eq!(mask, [false, false, true, true]);
+        overrides.insert(0, true);
+        overrides.insert(3, false);
+        overrides.insert(99, true); // out of range: ignored
+        select_into(Some(&c), 4, 0.96, &overrides, &mut mask);
+        assert_eq!(mask, [true, false, true, false]);
+        select_into(None, 3, 0.5, &Overrides::new(), &mut mask);
+        assert_eq!(mask, [false; 3]);
+    }
+
+    #[test]
+    fn summary_and_confusion() {
+        let mask = [true, true, false, false];
+        let returns = [10.0, 20.0, 1.0, 2.0];
+        let lens = [100, 50, 10, 10];
+        let expert = [true, false, true, false];
+        let s = summarise(&mask, &returns, &lens, Some(&expert));
+        assert_eq!((s.episodes, s.transitions), (2, 150));
+        assert!((s.mean_return - 15.0).abs() < 1e-12);
+        let c = s.confusion.unwrap();
+        assert_eq!((c.tp, c.fp, c.tn, c.r#fn), (1, 1, 1, 1));
+        assert!((c.precision() - 0.5).abs() < 1e-12);
+        assert!((c.recall() - 0.5).abs() < 1e-12);
+        assert!((c.accuracy() - 0.5).abs() < 1e-12);
+        let none = summarise(&[false; 4], &returns, &lens, None);
+        assert_eq!(none.mean_return, 0.0);
+        assert_eq!(Confusion::default().precision(), 1.0);
+    }
+
+    #[test]
+    fn view_counts_add_up() {
+        let returns = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let lens = [10, 10, 10, 10, 20];
+        let confidence = [0.1, 0.2, 0.97, 0.99, 0.5];
+        let expert = [false, false, true, true, true];
+        let columns = EpisodeColumns {
+            returns: &returns,
+            lens: &lens,
+            confidence: Some(&confidence),
+            expert: Some(&expert),
+        };
+        let mut view = SelectionView::default();
+        let mut overrides = Overrides::new();
+        overrides.insert(4, true);
+        view.update(&columns, 0.96, &overrides);
+        assert_eq!(view.mask, [false, false, true, true, true]);
+        assert_eq!(view.summary.transitions, 40);
+        let total = |v: &[u32]| v.iter().sum::<u32>();
+        assert_eq!(total(&view.returns_all), 5);
+        assert_eq!(total(&view.returns_selected), 3);
+        assert_eq!(total(&view.confidence_selected), 3);
+        assert_eq!(total(&view.confidence_expert), 3);
+        assert_eq!(view.confidence_all[CONFIDENCE_BINS.bin(0.97)], 1);
+        assert_eq!(view.summary.confusion.unwrap().accuracy(), 1.0);
+    }
+
+    #[test]
+    fn bins_line_up_and_clamp() {
+        let values = [0.0, 0.25, 0.5, 1.0, 2.0];
+        let b = Binning {
+            lo: 0.0,
+            hi: 1.0,
+            n_bins: 4,
+        };
+        let mut counts = Vec::new();
+        b.count_into(&values, |_| true, &mut counts);
+        assert_eq!(
+            counts,
+            [1, 1, 1, 2],
+            "1.0 and the clamped 2.0 fall in the last bin"
+        );
+        b.count_into(&values, |i| i % 2 == 0, &mut counts);
+        assert_eq!(counts, [1, 0, 1, 1]);
+        assert_eq!(b.bin(f64::NAN), 0);
+        assert!((b.centre(0) - 0.125).abs() < 1e-12);
+        let single = Binning::spanning(&[3.0, 3.0], 10);
+        assert!(single.lo < 3.0 && single.hi > 3.0);
+        let empty = Binning::spanning(&[], 10);
+        assert_eq!((empty.lo, empty.hi), (0.0, 1.0));
+    }
+}
