@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use sift::dataset::FieldName;
 use sift::dataset::checks::run_checks;
