@@ -1,5 +1,6 @@
 //! `sift export`: selected episodes (x3 with rotations) to v1 and `.npz`, read back by Sift and
 //! by NumPy; minimal hand-written selections; refusals that leave nothing behind.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
