@@ -7,6 +7,8 @@
 //! renamed into place only when complete: the target holds nothing or a whole dataset.
 
 use std::io::Write;
+
+use rayon::prelude::*;
 use std::path::Path;
 
 use crate::dataset::labels::Labels;
@@ -125,10 +127,12 @@ pub fn export(
 }
 
 /// Fills a block of an f32 array from its first row.
-type FillFn<'a> = dyn Fn(usize, &mut [f32]) + 'a;
+type FillFn<'a> = dyn Fn(usize, &mut [f32]) + Sync + 'a;
 
-/// Rows per block when streaming arrays into the `.npz`.
-const NPZ_BLOCK_ROWS: usize = 16_384;
+/// Rows per block when streaming arrays into the `.npz` (one progress tick each).
+const NPZ_BLOCK_ROWS: usize = 65_536;
+/// Rows each thread fills at a time inside a block (rotating rows is the costly part).
+const NPZ_FILL_ROWS: usize = 4096;
 
 /// The `.npy` v1.0 header of a little-endian C-order array (padded to 64 bytes, as NumPy does).
 fn npy_header(descr: &str, shape: &[usize]) -> Vec<u8> {
@@ -202,9 +206,19 @@ pub fn write_npz(
                 let rows = NPZ_BLOCK_ROWS.min(n - start);
                 floats.clear();
                 floats.resize(rows * width, 0.0);
-                fill(start, &mut floats);
                 bytes.clear();
-                bytes.extend(floats.iter().flat_map(|v| v.to_le_bytes()));
+                bytes.resize(rows * width * 4, 0);
+                // Fill and encode in parallel, then write in order.
+                floats
+                    .par_chunks_mut(NPZ_FILL_ROWS * width)
+                    .zip(bytes.par_chunks_mut(NPZ_FILL_ROWS * width * 4))
+                    .enumerate()
+                    .for_each(|(i, (f, b))| {
+                        fill(start + i * NPZ_FILL_ROWS, f);
+                        for (v, out) in f.iter().zip(b.chunks_exact_mut(4)) {
+                            out.copy_from_slice(&v.to_le_bytes());
+                        }
+                    });
                 zip.write_all(&bytes).map_err(ioerr)?;
                 done += 1;
                 progress(done, total)?;

@@ -23,6 +23,120 @@ pub enum BenchCommand {
     Augment(LoadArgs),
     /// Training and inference samples/s of the filter's classifier and the BC network.
     Nn(NnArgs),
+    /// The app's theta-change path: selection, histograms and summary for N episodes.
+    Select(SelectArgs),
+    /// Export every (or every other) episode of a dataset and report MB/s written.
+    Export(ExportBenchArgs),
+}
+
+/// Arguments of `sift bench select`.
+#[derive(Debug, Args)]
+pub struct SelectArgs {
+    /// Number of synthetic episodes.
+    #[arg(long, default_value_t = 5000)]
+    episodes: usize,
+    /// theta changes to time.
+    #[arg(long, default_value_t = 2000)]
+    changes: usize,
+}
+
+/// Arguments of `sift bench export`.
+#[derive(Debug, Args)]
+pub struct ExportBenchArgs {
+    /// The source dataset.
+    dataset: PathBuf,
+    /// The target (replaced if it exists).
+    #[arg(long)]
+    out: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "zarr")]
+    format: super::export::FormatArg,
+    /// x3 with the rotated copies.
+    #[arg(long)]
+    augment: bool,
+    /// Export every other episode instead of all (a real selection, not a contiguous copy).
+    #[arg(long)]
+    half: bool,
+}
+
+#[derive(Serialize)]
+struct SelectReport {
+    episodes: usize,
+    changes: usize,
+    median_us: f64,
+    p99_us: f64,
+    max_us: f64,
+}
+
+#[derive(Serialize)]
+struct ExportReport {
+    format: &'static str,
+    augment: bool,
+    episodes: usize,
+    transitions: usize,
+    raw_bytes: usize,
+    seconds: f64,
+    raw_mb_per_s: f64,
+    out_bytes: u64,
+    threads: usize,
+}
+
+fn bench_select(args: &SelectArgs) -> SelectReport {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let n = args.episodes.max(1);
+    let expert: Vec<bool> = (0..n).map(|_| rng.random_bool(0.4)).collect();
+    let returns: Vec<f64> = expert
+        .iter()
+        .map(|&e| {
+            if e {
+                rng.random_range(600.0..750.0)
+            } else {
+                rng.random_range(0.0..700.0)
+            }
+        })
+        .collect();
+    let lens = vec![750; n];
+    let confidence: Vec<f64> = expert
+        .iter()
+        .map(|&e| {
+            if e {
+                rng.random_range(0.8..1.0)
+            } else {
+                rng.random_range(0.0..0.9)
+            }
+        })
+        .collect();
+    let columns = sift::selection::EpisodeColumns {
+        returns: &returns,
+        lens: &lens,
+        confidence: Some(&confidence),
+        expert: Some(&expert),
+    };
+    let mut overrides = sift::selection::Overrides::new();
+    for i in (0..n).step_by(97) {
+        overrides.insert(i, i % 2 == 0);
+    }
+    let mut view = sift::selection::SelectionView::default();
+    view.update(&columns, 0.5, &overrides);
+    let mut times_us: Vec<f64> = (0..args.changes.max(1))
+        .map(|k| {
+            let theta = (k as f64 * 0.618_033_988_7).fract();
+            let t0 = Instant::now();
+            view.update(&columns, theta, &overrides);
+            std::hint::black_box(&view);
+            t0.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    times_us.sort_by(f64::total_cmp);
+    let at = |q: f64| times_us[((times_us.len() - 1) as f64 * q) as usize];
+    SelectReport {
+        episodes: n,
+        changes: times_us.len(),
+        median_us: at(0.5),
+        p99_us: at(0.99),
+        max_us: at(1.0),
+    }
 }
 
 /// Arguments of `sift bench nn`.
@@ -276,6 +390,47 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
                 rss_ratio: peak.map(|p| p as f64 / bytes as f64),
                 n_transitions: ds.n_transitions(),
                 obs_dim: ds.obs_dim(),
+                threads: rayon::current_num_threads(),
+            };
+            outln!("{}", serde_json::to_string(&report)?);
+        }
+        BenchCommand::Select(args) => {
+            outln!("{}", serde_json::to_string(&bench_select(args))?);
+        }
+        BenchCommand::Export(args) => {
+            let ds = formats::read(&args.dataset, &ReadOptions::default())?;
+            let episodes: Vec<usize> = (0..ds.n_episodes())
+                .filter(|e| !args.half || e % 2 == 0)
+                .collect();
+            let format = match args.format {
+                super::export::FormatArg::Zarr => sift::export::ExportFormat::V1,
+                super::export::FormatArg::Npz => sift::export::ExportFormat::Npz,
+            };
+            let request = sift::export::ExportRequest {
+                episodes,
+                augment: args.augment,
+                format,
+                overwrite: formats::Overwrite::Replace,
+                labels: None,
+            };
+            let t0 = Instant::now();
+            let summary = sift::export::export(&ds, &request, &args.out, &|_, _| Ok(()))?;
+            let seconds = t0.elapsed().as_secs_f64();
+            let raw_bytes = summary.transitions * (ds.obs_dim() + 9 + 1) * 4 + summary.transitions;
+            let out_bytes = if args.out.is_dir() {
+                dir_size(&args.out)
+            } else {
+                std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0)
+            };
+            let report = ExportReport {
+                format: format.name(),
+                augment: args.augment,
+                episodes: summary.episodes,
+                transitions: summary.transitions,
+                raw_bytes,
+                seconds,
+                raw_mb_per_s: raw_bytes as f64 / seconds / 1e6,
+                out_bytes,
                 threads: rayon::current_num_threads(),
             };
             outln!("{}", serde_json::to_string(&report)?);
