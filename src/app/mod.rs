@@ -44,6 +44,8 @@ pub struct ViewOptions {
     pub focus: Option<usize>,
     /// Show the rotated copies in the 3D view.
     pub show_rotated: bool,
+    /// Scrub the focused episode to this step.
+    pub step: Option<usize>,
 }
 
 /// Messages of the load job.
@@ -110,6 +112,7 @@ pub struct SiftApp {
     pub screenshot_result: Option<Result<PathBuf, String>>,
     last_frame: Option<Instant>,
     initial_focus: Option<usize>,
+    initial_step: Option<usize>,
 }
 
 impl SiftApp {
@@ -124,6 +127,7 @@ impl SiftApp {
                 .filter(|p| p.exists())
                 .map(|dataset| LoadRequest {
                     dataset,
+                    layout: persisted.as_ref().and_then(|p| p.layout),
                     ..LoadRequest::default()
                 })
         });
@@ -154,6 +158,7 @@ impl SiftApp {
             screenshot_result: None,
             last_frame: None,
             initial_focus: options.focus,
+            initial_step: options.step,
         }
     }
 
@@ -170,6 +175,7 @@ impl SiftApp {
             last_result: self.state.data.as_ref().and_then(|d| d.result_path.clone()),
             theta: Some(self.state.theta),
             sort: Some(self.state.table.sort),
+            layout: self.state.data.as_ref().and_then(|d| d.layout_override),
         }
     }
 
@@ -370,6 +376,9 @@ impl SiftApp {
                         set_dataset(&mut self.state, view);
                         if let Some(e) = self.initial_focus.take() {
                             out.push(Command::Focus(e));
+                            if let Some(step) = self.initial_step.take() {
+                                out.push(Command::SetStep(step));
+                            }
                         }
                     }
                     LoadMsg::Failed(e) => self.state.log(Level::Error, e),

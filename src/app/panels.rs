@@ -304,7 +304,7 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     };
     let focus = state.playback.episode;
     let response = Plot::new("scatter")
-        .legend(Legend::default())
+        .legend(Legend::default().position(egui_plot::Corner::RightBottom))
         .x_axis_label("confidence")
         .y_axis_label("return")
         .include_x(0.0)

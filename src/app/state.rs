@@ -6,7 +6,6 @@ use std::sync::Arc;
 
 use anyhow::{Context as _, Result};
 
-use sift::Dataset;
 use sift::dataset::labels::Labels;
 use sift::dataset::stats::episode_stats;
 use sift::dataset::{FieldName, Task};
@@ -16,11 +15,14 @@ use sift::formats::result::{LoadedResult, read_result, result_sidecar};
 use sift::formats::{self, ReadOptions};
 use sift::selection::{EpisodeColumns, Overrides, SelectionView};
 use sift::symmetry::{Rotation, Symmetry};
+use sift::{Dataset, LayoutKind};
 
 /// A loaded dataset with everything derived from it once.
 pub struct DatasetView {
     /// Where it came from.
     pub path: PathBuf,
+    /// The layout the user forced, if any.
+    pub layout_override: Option<LayoutKind>,
     /// The arrays.
     pub ds: Arc<Dataset>,
     /// Return per episode.
@@ -64,13 +66,19 @@ pub struct LoadRequest {
     pub result: Option<PathBuf>,
     /// Labels (default: the `<stem>.labels.csv` sidecar if present).
     pub labels: Option<PathBuf>,
+    /// Observation layout override (default: detected).
+    pub layout: Option<LayoutKind>,
 }
 
 impl DatasetView {
     /// Loads a dataset, its labels and its result (blocking; run on a job thread).
     pub fn load(request: &LoadRequest, stage: &dyn Fn(&str)) -> Result<Self> {
         stage("reading the dataset");
-        let ds = formats::read(&request.dataset, &ReadOptions::default())?;
+        let options = ReadOptions {
+            layout: request.layout,
+            ..ReadOptions::default()
+        };
+        let ds = formats::read(&request.dataset, &options)?;
         stage("computing episode statistics");
         let stats = episode_stats(&ds);
         let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
@@ -97,6 +105,7 @@ impl DatasetView {
         };
         let mut view = DatasetView {
             path: request.dataset.clone(),
+            layout_override: request.layout,
             ds: Arc::new(ds),
             returns,
             lens,
@@ -632,13 +641,15 @@ pub struct Persisted {
     pub theta: Option<f64>,
     /// Table sort.
     pub sort: Option<SortColumn>,
+    /// Layout override of the last dataset (None: detected).
+    pub layout: Option<LayoutKind>,
 }
 
 /// The fields the 3D view reads from an observation row.
 #[derive(Debug, Clone)]
 pub struct SceneFields {
-    /// Cube corners (8 x 3).
-    pub keypoints: std::ops::Range<usize>,
+    /// Cube orientation quaternion (x, y, z, w).
+    pub orientation: std::ops::Range<usize>,
     /// Cube centre.
     pub position: std::ops::Range<usize>,
     /// Goal: a point (push) or 8 corners (lift).
@@ -654,7 +665,7 @@ impl SceneFields {
     pub fn of(ds: &Dataset) -> Self {
         let l = ds.layout();
         SceneFields {
-            keypoints: l.range(FieldName::ObjectKeypoints),
+            orientation: l.range(FieldName::ObjectOrientation),
             position: l.range(FieldName::ObjectPosition),
             goal: l.range(FieldName::DesiredGoal),
             joints: l.range(FieldName::JointPosition),

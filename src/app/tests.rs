@@ -280,7 +280,7 @@ fn saving_the_selection_keeps_theta_and_overrides() {
     let mut h2 = harness(Some(LoadRequest {
         dataset: sample(),
         result: Some(saved),
-        labels: None,
+        ..LoadRequest::default()
     }));
     run_until(&mut h2, "the reload", |a| a.state.data.is_some());
     let app = h2.state();
@@ -302,4 +302,31 @@ fn a_broken_dataset_is_reported_not_fatal() {
     let log = &h.state().state.log;
     assert!(log[0].text.contains("missing.zarr"), "{log:?}");
     assert!(h.state().state.data.is_none());
+}
+
+#[test]
+fn a_filter_run_from_the_app_updates_the_views_per_turn() {
+    let mut h = loaded_sample();
+    let mut form = h.state().state.filter_form.clone();
+    form.epochs = 1;
+    form.max_turns = 2;
+    form.theta = 0.5;
+    h.state_mut().push(Command::EditFilter(form));
+    h.run_steps(2);
+    let before = h.state().state.data.as_ref().unwrap().confidence.clone();
+    h.get_by_label("Run filter").click();
+    h.step();
+    assert!(h.state().filter.is_some(), "the job runs");
+    run_until(&mut h, "the filter run", |a| a.filter.is_none());
+    let app = h.state();
+    let log: Vec<&str> = app.state.log.iter().map(|l| l.text.as_str()).collect();
+    assert!(
+        log.iter().any(|l| l.starts_with("filter turn 1:")),
+        "{log:?}"
+    );
+    assert!(log.iter().any(|l| l.starts_with("filter done")), "{log:?}");
+    let data = app.state.data.as_ref().unwrap();
+    assert_ne!(data.confidence, before, "new confidences");
+    assert_eq!(data.step_probabilities.as_ref().unwrap().len(), 30_000);
+    assert_eq!(app.state.selection, core_view(app));
 }

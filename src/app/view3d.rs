@@ -1,5 +1,5 @@
 //! The 3D view, drawn with egui's painter and nalgebra: the arena, the three fingers from
-//! forward kinematics, the cube from its keypoints, the goal, trajectories, and optionally the
+//! forward kinematics, the cube as a box from its pose, the goal, trajectories, and optionally the
 //! -120 / -240 degree rotated copies of the episode in their own colours.
 
 use egui::{Color32, Pos2, Rect, Sense, Shape, Stroke, Ui, pos2};
@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 
 use sift::Task;
 use sift::dataset::layout::{N_FINGERS, N_KEYPOINTS};
-use sift::trifinger::keypoints::corner_signs;
+use sift::trifinger::keypoints::{corner_signs, keypoints_from_pose};
 use sift::trifinger::kinematics::{FingerChain, world_from_finger};
 use sift::trifinger::{ARENA_RADIUS_M, SUCCESS_DISTANCE_M};
 
@@ -181,8 +181,11 @@ fn draw_copy(
             );
         }
     }
-    // The cube from its keypoints.
-    let kp = &row[fields.keypoints.clone()];
+    // The cube as a box from its pose.
+    let kp = keypoints_from_pose(
+        &row[fields.position.clone()],
+        &row[fields.orientation.clone()],
+    );
     let cube = Stroke::new(2.0, colour);
     for (i, j) in cube_edges() {
         proj.segment(shapes, v3(&kp[3 * i..]), v3(&kp[3 * j..]), cube);

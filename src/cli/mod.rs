@@ -74,6 +74,16 @@ pub enum LayoutArg {
     Rrc22,
 }
 
+impl LayoutArg {
+    /// The library's layout kind.
+    pub fn kind(self) -> LayoutKind {
+        match self {
+            LayoutArg::V1 => LayoutKind::V1,
+            LayoutArg::Rrc22 => LayoutKind::Rrc22,
+        }
+    }
+}
+
 /// How to open a dataset; shared by every subcommand that reads one.
 #[derive(Debug, Args)]
 pub struct DatasetArgs {
@@ -116,10 +126,7 @@ impl DatasetArgs {
         let options = ReadOptions {
             clip,
             episodes: self.episodes.clone(),
-            layout: self.layout.map(|l| match l {
-                LayoutArg::V1 => LayoutKind::V1,
-                LayoutArg::Rrc22 => LayoutKind::Rrc22,
-            }),
+            layout: self.layout.map(LayoutArg::kind),
             allow_non_finite: self.allow_nan,
         };
         Ok(formats::read(&self.dataset, &options)?)
@@ -223,9 +230,11 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             dataset: None,
             result: None,
             labels: None,
+            layout: None,
             screenshot: None,
             size: None,
             focus: None,
+            step: None,
             rotations: false,
         })
         .context("opening the app on the built-in sample"),

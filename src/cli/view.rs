@@ -19,6 +19,9 @@ pub struct ViewArgs {
     /// Ground-truth labels (default: `<stem>.labels.csv` beside the dataset).
     #[arg(long)]
     pub labels: Option<PathBuf>,
+    /// Use this observation layout instead of detecting it.
+    #[arg(long, value_enum)]
+    pub layout: Option<super::LayoutArg>,
     /// Render once loaded, save a PNG here and exit (works under Xvfb).
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
@@ -28,6 +31,9 @@ pub struct ViewArgs {
     /// Focus this episode (file index) once loaded.
     #[arg(long)]
     pub focus: Option<usize>,
+    /// Scrub the focused episode to this step.
+    #[arg(long, requires = "focus")]
+    pub step: Option<usize>,
     /// Start with the -120 and -240 degree copies shown in the 3D view.
     #[arg(long)]
     pub rotations: bool,
@@ -45,16 +51,19 @@ fn parse_size(s: &str) -> Result<[f32; 2], String> {
 /// Runs `sift view`.
 pub fn run(args: &ViewArgs) -> Result<ExitCode> {
     let dataset = args.dataset.clone().unwrap_or_else(super::sample_path);
+    // File indices on the command line; the app counts from the loaded range (the whole file).
     let options = ViewOptions {
         open: Some(LoadRequest {
             dataset,
             result: args.result.clone(),
             labels: args.labels.clone(),
+            layout: args.layout.map(super::LayoutArg::kind),
         }),
         screenshot: args.screenshot.clone(),
         size: args.size,
         focus: args.focus,
         show_rotated: args.rotations,
+        step: args.step,
     };
     app::run(options)?;
     Ok(ExitCode::SUCCESS)
