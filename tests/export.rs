@@ -189,3 +189,109 @@ fn bad_selections_and_existing_targets_are_refused_and_leave_nothing() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("already exists"));
     assert_eq!(std::fs::read(out.join("keep")).unwrap(), b"mine");
 }
+
+#[test]
+fn mcap_round_trip_is_identical_and_lists_the_foxglove_schemas() {
+    let dir = tempfile::tempdir().unwrap();
+    let all = dir.path().join("all.json");
+    let episodes: Vec<String> = (0..40)
+        .map(|i| format!(r#"{{"index": {i}, "selected": true}}"#))
+        .collect();
+    std::fs::write(
+        &all,
+        format!(r#"{{"version": 1, "episodes": [{}]}}"#, episodes.join(",")),
+    )
+    .unwrap();
+    let out = dir.path().join("sample.mcap");
+    let run = export(&[
+        "--result",
+        all.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let src = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    let back = formats::read(&out, &ReadOptions::default()).unwrap();
+    assert_eq!(back.origin().format, "mcap");
+    assert_eq!(back.layout(), src.layout());
+    assert_eq!(back.episode_ends(), src.episode_ends());
+    assert_eq!(back.observations(), src.observations());
+    assert_eq!(back.actions(), src.actions());
+    assert_eq!(back.rewards(), src.rewards());
+    assert_eq!(back.timeouts(), src.timeouts());
+    // A range of episodes loads from MCAP like from any format.
+    let part = formats::read(
+        &out,
+        &ReadOptions {
+            episodes: Some(3..5),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(part.obs_row(0), src.obs_row(src.episodes()[3].start));
+    let Some(py) = common::python() else { return };
+    let script = r#"
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    summary = make_reader(f).get_summary()
+print(sorted(s.name for s in summary.schemas.values()))
+counts = summary.statistics.channel_message_counts
+print(sorted((c.topic, counts[i]) for i, c in summary.channels.items()))
+print(sorted({c.compression for c in summary.chunk_indexes}))
+"#;
+    let o = std::process::Command::new(py)
+        .args(["-c", script, out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines[0],
+        "['foxglove.FrameTransforms', 'foxglove.SceneUpdate', 'sift.Transition']"
+    );
+    assert_eq!(
+        lines[1],
+        "[('/scene', 41), ('/sift/transitions', 30000), ('/tf', 30000)]"
+    );
+    assert_eq!(lines[2], "['zstd']");
+}
+
+#[test]
+fn a_damaged_mcap_is_an_error_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.mcap");
+    let run = export(&[
+        "--result",
+        sample_result().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(run.status.success());
+    let bytes = std::fs::read(&out).unwrap();
+    for (name, damaged) in [
+        ("truncated.mcap", bytes[..bytes.len() / 2].to_vec()),
+        ("flipped.mcap", {
+            let mut b = bytes.clone();
+            let k = b.len() / 3;
+            for x in &mut b[k..k + 64] {
+                *x ^= 0x5a;
+            }
+            b
+        }),
+        ("magic-only.mcap", bytes[..8].to_vec()),
+    ] {
+        let path = dir.path().join(name);
+        std::fs::write(&path, damaged).unwrap();
+        let o = common::sift(&["inspect", path.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(1), "{name}: exit 1, not a crash");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(name), "{name}: {err}");
+        assert_eq!(err.lines().count(), 1, "{name}: one line: {err}");
+    }
+}

@@ -98,6 +98,7 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         }
         ui.horizontal(|ui| {
             let mut t = state.theta;
+            let label = ui.label("theta");
             if ui
                 .add(
                     egui::DragValue::new(&mut t)
@@ -105,6 +106,7 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                         .speed(0.001)
                         .fixed_decimals(3),
                 )
+                .labelled_by(label.id)
                 .changed()
             {
                 out.push(Command::SetTheta(t));
@@ -613,10 +615,12 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
         None => {
             let mut f = form.clone();
             ui.horizontal(|ui| {
-                ui.label("epochs");
-                ui.add(egui::DragValue::new(&mut f.epochs).range(1..=200));
-                ui.label("turns");
-                ui.add(egui::DragValue::new(&mut f.max_turns).range(1..=20));
+                let label = ui.label("epochs");
+                ui.add(egui::DragValue::new(&mut f.epochs).range(1..=200))
+                    .labelled_by(label.id);
+                let label = ui.label("turns");
+                ui.add(egui::DragValue::new(&mut f.max_turns).range(1..=20))
+                    .labelled_by(label.id);
             });
             ui.horizontal(|ui| {
                 ui.checkbox(&mut f.adaptive, "adaptive");
@@ -660,6 +664,7 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
             ui.horizontal(|ui| {
                 ui.radio_value(&mut f.format, ExportFormat::V1, "v1 .zarr");
                 ui.radio_value(&mut f.format, ExportFormat::Npz, ".npz");
+                ui.radio_value(&mut f.format, ExportFormat::Mcap, ".mcap");
             });
             ui.checkbox(&mut f.augment, "x3 with the -120 / -240 copies");
             ui.checkbox(&mut f.overwrite, "replace an existing target");

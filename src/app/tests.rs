@@ -98,6 +98,18 @@ fn the_sample_opens_with_its_result_and_labels() {
 }
 
 #[test]
+fn every_widget_has_an_accessible_name() {
+    // `run` settles the UI and then runs kittest's accessibility check (it panics on a widget
+    // without a name): once empty, once with the sample and a focused episode.
+    let mut empty = harness(None);
+    empty.run();
+    let mut h = loaded_sample();
+    h.state_mut().push(Command::Focus(3));
+    h.run();
+    assert_eq!(h.state().state.playback.episode, Some(3));
+}
+
+#[test]
 fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
     let mut h = loaded_sample();
     let before = h.state().state.selection.summary.episodes;

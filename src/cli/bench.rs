@@ -402,10 +402,7 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
             let episodes: Vec<usize> = (0..ds.n_episodes())
                 .filter(|e| !args.half || e % 2 == 0)
                 .collect();
-            let format = match args.format {
-                super::export::FormatArg::Zarr => sift::export::ExportFormat::V1,
-                super::export::FormatArg::Npz => sift::export::ExportFormat::Npz,
-            };
+            let format = args.format.format();
             let request = sift::export::ExportRequest {
                 episodes,
                 augment: args.augment,

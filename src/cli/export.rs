@@ -18,6 +18,19 @@ pub enum FormatArg {
     Zarr,
     /// NumPy `.npz` with D4RL keys plus `episode_ends`.
     Npz,
+    /// MCAP: Foxglove transforms and scene plus every transition (readable by Sift again).
+    Mcap,
+}
+
+impl FormatArg {
+    /// The library's format.
+    pub fn format(self) -> ExportFormat {
+        match self {
+            FormatArg::Zarr => ExportFormat::V1,
+            FormatArg::Npz => ExportFormat::Npz,
+            FormatArg::Mcap => ExportFormat::Mcap,
+        }
+    }
 }
 
 /// Arguments of `sift export`.
@@ -54,12 +67,10 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
         l.for_dataset(&ds)?;
     }
     let wrote_labels = labels.is_some();
-    let format = match args.format {
-        Some(FormatArg::Zarr) => ExportFormat::V1,
-        Some(FormatArg::Npz) => ExportFormat::Npz,
-        None if args.output.out.extension().is_some_and(|e| e == "npz") => ExportFormat::Npz,
-        None => ExportFormat::V1,
-    };
+    let format = args.format.map_or_else(
+        || ExportFormat::for_path(&args.output.out),
+        FormatArg::format,
+    );
     let episodes: Vec<usize> = (0..ds.n_episodes())
         .filter(|&i| loaded.selected[i])
         .collect();

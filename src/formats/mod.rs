@@ -11,6 +11,7 @@
 pub mod atomic;
 pub mod hdf5;
 pub mod lmdb;
+pub mod mcap;
 pub mod result;
 pub mod zarr;
 
@@ -43,6 +44,8 @@ pub enum Format {
     ZarrDir,
     /// An HDF5 file (rrc_2022_datasets).
     Hdf5,
+    /// An MCAP file written by Sift (`/sift/transitions`).
+    Mcap,
 }
 
 impl Format {
@@ -52,6 +55,7 @@ impl Format {
             Format::ZarrLmdb => "zarr-lmdb",
             Format::ZarrDir => "zarr-dir",
             Format::Hdf5 => "hdf5",
+            Format::Mcap => "mcap",
         }
     }
 }
@@ -123,6 +127,14 @@ struct ProvenanceAttr {
     rotation_k: Vec<u8>,
     /// Raw episode each episode was made from.
     source_episode: Vec<usize>,
+}
+
+/// The provenance of each episode as stored in files (`{"rotation_k": [..], "source_episode": [..]}`).
+pub fn provenance_json(p: &[crate::dataset::EpisodeProvenance]) -> serde_json::Value {
+    serde_json::json!({
+        "rotation_k": p.iter().map(|e| e.rotation.k() as u8).collect::<Vec<u8>>(),
+        "source_episode": p.iter().map(|e| e.source_episode).collect::<Vec<usize>>(),
+    })
 }
 
 fn provenance_from_attributes(
@@ -213,9 +225,14 @@ pub fn detect(path: &Path) -> Result<Format> {
     if n == 8 && head == HDF5_SIGNATURE {
         return Ok(Format::Hdf5);
     }
+    if n == 8 && head == mcap::MCAP_MAGIC {
+        return Ok(Format::Mcap);
+    }
     Err(SiftError::UnknownFormat {
         path: path.to_path_buf(),
-        reason: "a file without the HDF5 signature (v1 datasets are LMDB directories)".into(),
+        reason:
+            "a file with neither the HDF5 nor the MCAP signature (v1 datasets are LMDB directories)"
+                .into(),
     })
 }
 
@@ -242,6 +259,7 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<Dataset> {
             )
         }
         Format::Hdf5 => read_with(path, format, &hdf5::Hdf5Reader::open(path)?, options),
+        Format::Mcap => read_with(path, format, &mcap::McapReader::open(path)?, options),
     }
 }
 
@@ -541,11 +559,7 @@ where
     let writer = zarr::ZarrWriter::new(target, store, options.clone());
     writer.write_group()?;
     if let Some(p) = source.provenance() {
-        let attr = ProvenanceAttr {
-            rotation_k: p.iter().map(|e| e.rotation.k() as u8).collect(),
-            source_episode: p.iter().map(|e| e.source_episode).collect(),
-        };
-        let attrs = serde_json::json!({ PROVENANCE_ATTRIBUTE: attr });
+        let attrs = serde_json::json!({ PROVENANCE_ATTRIBUTE: provenance_json(&p) });
         writer.write_group_attributes(&attrs)?;
     }
     use zarr::Dtype;
@@ -593,6 +607,7 @@ pub fn sidecar(dataset: &Path, suffix: &str) -> PathBuf {
         .or_else(|| name.strip_suffix(".hdf5"))
         .or_else(|| name.strip_suffix(".h5"))
         .or_else(|| name.strip_suffix(".npz"))
+        .or_else(|| name.strip_suffix(".mcap"))
         .unwrap_or(&name);
     dataset.with_file_name(format!("{stem}.{suffix}"))
 }
