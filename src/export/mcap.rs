@@ -164,7 +164,8 @@ pub fn write_mcap(
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
-            .chunk_size(Some(4 << 20))
+            .chunk_size(Some(16 << 20))
+            .compression_threads(rayon::current_num_threads() as u32)
             .library(format!("sift {}", env!("CARGO_PKG_VERSION")))
             .profile("");
         let mut w = options
