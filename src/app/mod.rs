@@ -106,6 +106,8 @@ pub struct SiftApp {
     load: Option<Job<LoadMsg>>,
     filter: Option<Job<FilterMsg>>,
     export: Option<Job<ExportMsg>>,
+    /// "Open in Rerun": a line for the log when done.
+    rerun: Option<Job<std::result::Result<String, String>>>,
     pending: Vec<Command>,
     screenshot: Option<ScreenshotPlan>,
     /// Set when a screenshot was written or failed (the test and `--screenshot` read it).
@@ -148,6 +150,7 @@ impl SiftApp {
             load: None,
             filter: None,
             export: None,
+            rerun: None,
             pending,
             screenshot: options.screenshot.clone().map(|path| ScreenshotPlan {
                 path,
@@ -468,6 +471,17 @@ impl SiftApp {
                 self.filter = None;
             }
         }
+        if let Some(job) = &mut self.rerun {
+            for m in job.drain() {
+                match m {
+                    Ok(line) => self.state.log(Level::Info, line),
+                    Err(e) => self.state.log(Level::Error, e),
+                }
+            }
+            if job.finished() {
+                self.rerun = None;
+            }
+        }
         if let Some(job) = &mut self.export {
             for m in job.drain() {
                 match m {
@@ -621,6 +635,7 @@ impl SiftApp {
             Command::EditExport(f) => s.export_form = f,
             Command::EditScene(scene) => s.scene = scene,
             Command::ResetCamera => s.scene.camera = state::Camera::default(),
+            Command::OpenInRerun => self.open_in_rerun(ctx),
             Command::BrowseExport => {
                 let ext = s.export_form.format.extension();
                 let name = s
@@ -680,6 +695,58 @@ impl SiftApp {
                 }
             }
         }
+    }
+
+    #[cfg(feature = "rerun")]
+    fn open_in_rerun(&mut self, ctx: &egui::Context) {
+        use sift::export::rerun::{RerunRequest, RerunSink, log_episodes, viewer_on_path};
+        if self.rerun.is_some() {
+            return;
+        }
+        let (Some(data), Some(e)) = (&self.state.data, self.state.playback.episode) else {
+            return;
+        };
+        let ds = data.ds.clone();
+        let steps = data.step_probabilities.clone();
+        let request = RerunRequest {
+            episodes: vec![e],
+            rotations: self.state.scene.show_rotated.iter().any(|&r| r),
+        };
+        let file_index = data.file_index(e);
+        let stem = data.name().trim_end_matches(".zarr").to_string();
+        let job = Job::spawn("sift-rerun", ctx, "logging to Rerun", move |r| {
+            let (sink, done) = if viewer_on_path() {
+                (
+                    RerunSink::Spawn,
+                    format!("sent episode {file_index} to the Rerun viewer"),
+                )
+            } else {
+                let path =
+                    std::env::temp_dir().join(format!("sift-{stem}-episode-{file_index}.rrd"));
+                let done = format!(
+                    "no `rerun` on PATH (pip install rerun-sdk==0.36.3): saved {}; open it with `rerun {}`",
+                    path.display(),
+                    path.display()
+                );
+                (RerunSink::Save(path, Overwrite::Replace), done)
+            };
+            let outcome = log_episodes(&ds, &request, steps.as_deref().map(Vec::as_slice), &sink);
+            r.send(outcome.map(|()| done).map_err(|e| e.to_string()));
+        });
+        match job {
+            Ok(job) => self.rerun = Some(job),
+            Err(e) => self
+                .state
+                .log(Level::Error, format!("cannot start Rerun logging: {e}")),
+        }
+    }
+
+    #[cfg(not(feature = "rerun"))]
+    fn open_in_rerun(&mut self, _ctx: &egui::Context) {
+        self.state.log(
+            Level::Warning,
+            "this build of Sift has no Rerun support (feature `rerun`)",
+        );
     }
 
     fn start_filter(&mut self, ctx: &egui::Context) {

@@ -535,6 +535,14 @@ pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
             "t = {:.2} s",
             step as f32 * sift::trifinger::STEP_DT_S
         ));
+        #[cfg(feature = "rerun")]
+        if ui
+            .button("Open in Rerun")
+            .on_hover_text("Spawn the Rerun viewer (or save an .rrd when `rerun` is not on PATH)")
+            .clicked()
+        {
+            out.push(Command::OpenInRerun);
+        }
     });
     let mut info = format!(
         "episode {}  return {:.1}  {}",

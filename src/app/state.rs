@@ -622,6 +622,9 @@ pub enum Command {
     BrowseSave,
     /// Reset the 3D camera.
     ResetCamera,
+    /// Send the focused episode (and its rotated copies when shown) to the Rerun viewer, or
+    /// save an `.rrd` when no viewer is installed.
+    OpenInRerun,
     /// Change the 3D view's toggles or camera.
     EditScene(SceneState),
     /// Export the selection with the form's settings.

@@ -342,3 +342,24 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     assert_eq!(data.step_probabilities.as_ref().unwrap().len(), 30_000);
     assert_eq!(app.state.selection, core_view(app));
 }
+
+#[cfg(feature = "rerun")]
+#[test]
+fn open_in_rerun_saves_an_rrd_when_no_viewer_is_installed() {
+    if sift::export::rerun::viewer_on_path() {
+        eprintln!("SKIP: a `rerun` viewer is on PATH; this test covers the no-viewer fallback");
+        return;
+    }
+    let mut h = loaded_sample();
+    h.state_mut().push(Command::Focus(3));
+    h.run_steps(2);
+    h.get_by_label("Open in Rerun").click();
+    h.step();
+    run_until(&mut h, "the rrd", |a| a.rerun.is_none());
+    let line = h.state().state.log.last().unwrap().text.clone();
+    assert!(line.starts_with("no `rerun` on PATH"), "{line}");
+    let path = std::env::temp_dir().join("sift-sample-episode-3.rrd");
+    assert!(line.contains(&path.display().to_string()), "{line}");
+    assert!(std::fs::metadata(&path).unwrap().len() > 100_000);
+    std::fs::remove_file(path).unwrap();
+}

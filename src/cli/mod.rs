@@ -16,6 +16,8 @@ mod export;
 mod figure;
 mod filter;
 mod inspect;
+#[cfg(feature = "rerun")]
+mod rerun;
 mod validate;
 #[cfg(feature = "app")]
 mod view;
@@ -60,6 +62,9 @@ enum Command {
     /// Open the desktop app on a dataset (default: the built-in sample).
     #[cfg(feature = "app")]
     View(view::ViewArgs),
+    /// Log episodes (and their rotated copies) to the Rerun viewer or an .rrd file.
+    #[cfg(feature = "rerun")]
+    Rerun(rerun::RerunArgs),
     /// Benchmarks: tile a dataset to full scale, time a full load.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -225,6 +230,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Figure(cmd)) => figure::run(&cmd),
         #[cfg(feature = "app")]
         Some(Command::View(args)) => view::run(&args),
+        #[cfg(feature = "rerun")]
+        Some(Command::Rerun(args)) => rerun::run(&args),
         #[cfg(feature = "app")]
         None => view::run(&view::ViewArgs {
             dataset: None,

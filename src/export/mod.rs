@@ -16,6 +16,8 @@ use crate::formats::{self, Overwrite, ProgressFn, WriteOptions};
 
 pub mod mcap;
 pub mod npz;
+#[cfg(feature = "rerun")]
+pub mod rerun;
 
 pub use npz::write_npz;
 

@@ -150,6 +150,27 @@ pub fn write_dir(
     result
 }
 
+/// Lets `fill` create a file at a temporary path (for writers that open their own files, such
+/// as the Rerun SDK's file sink), syncs it and renames it to `target`.
+pub fn write_path(
+    target: &Path,
+    overwrite: Overwrite,
+    fill: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    let tmp = prepare(target, overwrite)?;
+    let result = fill(&tmp)
+        .and_then(|()| {
+            File::open(&tmp)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| SiftError::io(&tmp, "syncing", e))
+        })
+        .and_then(|()| commit(&tmp, target, overwrite));
+    if result.is_err() {
+        remove_any(&tmp);
+    }
+    result
+}
+
 /// Creates a temporary file, lets `fill` write it, syncs it and renames it to `target`.
 pub fn write_file(
     target: &Path,
