@@ -115,6 +115,8 @@ pub struct SiftApp {
     last_frame: Option<Instant>,
     initial_focus: Option<usize>,
     initial_step: Option<usize>,
+    /// The remembered theta of the remembered dataset, applied when that dataset opens again.
+    restore_theta: Option<(PathBuf, f64)>,
 }
 
 impl SiftApp {
@@ -162,6 +164,9 @@ impl SiftApp {
             last_frame: None,
             initial_focus: options.focus,
             initial_step: options.step,
+            restore_theta: persisted
+                .as_ref()
+                .and_then(|p| Some((p.last_dataset.clone()?, p.theta?))),
         }
     }
 
@@ -376,7 +381,13 @@ impl SiftApp {
                                 job.started.elapsed().as_secs_f64()
                             ),
                         );
+                        let path = view.path.clone();
                         set_dataset(&mut self.state, view);
+                        if let Some((p, theta)) = self.restore_theta.take()
+                            && p == path
+                        {
+                            out.push(Command::SetTheta(theta));
+                        }
                         if let Some(e) = self.initial_focus.take() {
                             out.push(Command::Focus(e));
                             if let Some(step) = self.initial_step.take() {

@@ -363,3 +363,35 @@ fn open_in_rerun_saves_an_rrd_when_no_viewer_is_installed() {
     assert!(std::fs::metadata(&path).unwrap().len() > 100_000);
     std::fs::remove_file(path).unwrap();
 }
+
+#[test]
+fn the_last_dataset_theta_layout_and_sort_are_remembered() {
+    let mut h = loaded_sample();
+    h.state_mut().push(Command::SetTheta(0.8));
+    h.state_mut()
+        .push(Command::SortBy(super::state::SortColumn::Return));
+    h.run_steps(2);
+    let saved = h.state().persisted();
+    assert_eq!(saved.last_dataset.as_deref(), Some(sample().as_path()));
+    assert_eq!(saved.theta, Some(0.8));
+    // What eframe stores is what the next start reads (RON through serde in eframe; JSON here).
+    let text = serde_json::to_string(&saved).unwrap();
+    let back: super::state::Persisted = serde_json::from_str(&text).unwrap();
+    let next = SiftApp::new(&ViewOptions::default(), Some(back));
+    assert_eq!(next.state.theta, 0.8);
+    assert_eq!(next.state.table.sort, super::state::SortColumn::Return);
+    assert_eq!(
+        next.pending,
+        [Command::Open(LoadRequest {
+            dataset: sample(),
+            layout: None,
+            ..LoadRequest::default()
+        })]
+    );
+    // Once the dataset is open again, the remembered theta wins over the result's own.
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1600.0, 1000.0))
+        .build_ui_state(|ui, app: &mut SiftApp| app.show(ui), next);
+    run_until(&mut h, "the reload", |a| a.state.data.is_some());
+    assert_eq!(h.state().state.theta, 0.8);
+}
