@@ -1,0 +1,134 @@
+//! Crash safety of `sift export`: SIGKILL at seeded random moments leaves the target either
+//! absent or complete, the next run removes the dead run's temporaries, and the source is
+//! untouched.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::Path;
+use std::time::Instant;
+
+/// Every file under `dir` with its bytes, sorted (the source must not change).
+fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((p.display().to_string(), std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn export_cmd(result: &Path, out: &Path, format: &str) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_sift"));
+    c.args(["export", common::sample().to_str().unwrap(), "--result"])
+        .arg(result)
+        .arg("--out")
+        .arg(out)
+        .args(["--augment", "--force", "--format", format])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    c
+}
+
+#[test]
+fn sigkill_during_export_leaves_nothing_or_a_complete_dataset() {
+    let source_before = snapshot(&common::sample());
+    let dir = tempfile::tempdir().unwrap();
+    // Every episode, x3: the longest export the sample allows.
+    let all = dir.path().join("all.json");
+    let episodes: Vec<String> = (0..40)
+        .map(|i| format!(r#"{{"index": {i}, "selected": true}}"#))
+        .collect();
+    std::fs::write(
+        &all,
+        format!(r#"{{"version": 1, "episodes": [{}]}}"#, episodes.join(",")),
+    )
+    .unwrap();
+    // A seeded stream of kill moments (xorshift; no dependency needed for 24 numbers).
+    let mut state: u64 = 0x5eed_5eed_1234_5678;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut outcomes = [0usize; 2]; // [nothing, complete]
+    for format in ["zarr", "npz", "mcap"] {
+        let reference = dir.path().join(format!("reference.{format}"));
+        let t0 = Instant::now();
+        assert!(
+            export_cmd(&all, &reference, format)
+                .status()
+                .unwrap()
+                .success()
+        );
+        let full = t0.elapsed();
+        let target = dir.path().join(format!("target.{format}"));
+        for _ in 0..8 {
+            if target.exists() {
+                if target.is_dir() {
+                    std::fs::remove_dir_all(&target).unwrap();
+                } else {
+                    std::fs::remove_file(&target).unwrap();
+                }
+            }
+            let delay = full.mul_f64(1.2 * uniform());
+            let mut child = export_cmd(&all, &target, format).spawn().unwrap();
+            std::thread::sleep(delay);
+            child.kill().unwrap(); // SIGKILL
+            child.wait().unwrap();
+            if target.exists() {
+                outcomes[1] += 1;
+                // Complete: it reads back whole and equals an uninterrupted export.
+                let back = sift::formats::read(&target, &sift::formats::ReadOptions::default());
+                match format {
+                    "npz" => assert_eq!(
+                        std::fs::read(&target).unwrap(),
+                        std::fs::read(&reference).unwrap()
+                    ),
+                    _ => assert_eq!(back.unwrap().n_episodes(), 120, "{format} after {delay:?}"),
+                }
+            } else {
+                outcomes[0] += 1;
+            }
+            // The next run to the same target removes what the killed one left.
+            assert!(
+                export_cmd(&all, &target, format)
+                    .status()
+                    .unwrap()
+                    .success()
+            );
+            let leftovers: Vec<String> = std::fs::read_dir(dir.path())
+                .unwrap()
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with('.'))
+                .collect();
+            assert!(
+                leftovers.is_empty(),
+                "{format}: temporaries left: {leftovers:?}"
+            );
+        }
+    }
+    eprintln!(
+        "24 kills: {} left nothing, {} left a complete dataset",
+        outcomes[0], outcomes[1]
+    );
+    assert!(
+        outcomes[0] > 0,
+        "some kills must land mid-write for the test to mean anything"
+    );
+    assert_eq!(
+        snapshot(&common::sample()),
+        source_before,
+        "the source is byte-identical"
+    );
+}
