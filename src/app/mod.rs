@@ -251,6 +251,8 @@ impl SiftApp {
             .default_size(250.0)
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| {
+                    panels::open_ui(ui, &self.state, out);
+                    ui.separator();
                     panels::threshold_ui(ui, &self.state, out);
                     ui.separator();
                     panels::jobs_ui(ui, &self.state, &jobs, out);
@@ -644,6 +646,7 @@ impl SiftApp {
             Command::SetColouring(c) => s.colouring = c,
             Command::EditFilter(f) => s.filter_form = f,
             Command::EditExport(f) => s.export_form = f,
+            Command::EditOpenPath(p) => s.open_path = p,
             Command::EditScene(scene) => s.scene = scene,
             Command::ResetCamera => s.scene.camera = state::Camera::default(),
             Command::OpenInRerun => self.open_in_rerun(ctx),
@@ -932,6 +935,7 @@ fn apply_stored_selection(s: &mut AppState) {
 fn set_dataset(s: &mut AppState, view: DatasetView) {
     let theta = view.filter.as_ref().map(|f| f.theta_conf);
     s.overrides.clear();
+    s.open_path = view.path.display().to_string();
     s.playback = state::Playback::default();
     s.cache = state::EpisodeCache::default();
     if s.export_form.path.is_empty() {

@@ -82,6 +82,34 @@ pub fn summary_ui(ui: &mut Ui, state: &AppState) {
     });
 }
 
+/// Open a dataset or result by path (drag-and-drop and File > Open do the same).
+pub fn open_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
+    ui.heading("Open");
+    ui.horizontal(|ui| {
+        let mut path = state.open_path.clone();
+        let edit = ui.add(
+            egui::TextEdit::singleline(&mut path)
+                .hint_text("dataset, or result .json")
+                .desired_width(170.0),
+        );
+        if path != state.open_path {
+            out.push(Command::EditOpenPath(path.clone()));
+        }
+        let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        if (ui.button("Open").clicked() || enter) && !path.trim().is_empty() {
+            let p = std::path::PathBuf::from(path.trim());
+            out.push(if p.extension().is_some_and(|e| e == "json") {
+                Command::OpenResult(p)
+            } else {
+                Command::Open(super::state::LoadRequest {
+                    dataset: p,
+                    ..super::state::LoadRequest::default()
+                })
+            });
+        }
+    });
+}
+
 /// theta_conf: slider, numeric field, adaptive button; colouring; overrides.
 pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     ui.heading("Threshold");

@@ -450,6 +450,8 @@ pub struct AppState {
     pub filter_form: FilterForm,
     /// Next export.
     pub export_form: ExportForm,
+    /// The path typed into the Open field (a fallback where no file dialog is available).
+    pub open_path: String,
     /// Status lines, newest last.
     pub log: Vec<LogLine>,
     /// Screen position of theta on the confidence plot, updated each frame (tests drag it).
@@ -489,6 +491,7 @@ impl Default for AppState {
             colouring: Colouring::Selection,
             filter_form: FilterForm::default(),
             export_form: ExportForm::default(),
+            open_path: String::new(),
             log: Vec::new(),
             theta_handle: None,
         }
@@ -609,6 +612,8 @@ pub enum Command {
     EditFilter(FilterForm),
     /// Change the export form.
     EditExport(ExportForm),
+    /// Change the typed dataset path.
+    EditOpenPath(String),
     /// Choose the export target in a file dialog.
     BrowseExport,
     /// Choose a dataset in a file dialog (`folder`: a `.zarr` directory; else a file).

@@ -302,6 +302,21 @@ fn saving_the_selection_keeps_theta_and_overrides() {
 }
 
 #[test]
+fn a_typed_path_opens_a_dataset() {
+    let mut h = harness(None);
+    h.run();
+    let typed = sample().display().to_string();
+    h.state_mut().push(Command::EditOpenPath(typed.clone()));
+    h.step();
+    h.get_by_role_and_label(egui::accesskit::Role::Button, "Open")
+        .click();
+    h.step();
+    run_until(&mut h, "the typed dataset", |a| a.state.data.is_some());
+    assert_eq!(h.state().state.data.as_ref().unwrap().path, sample());
+    assert_eq!(h.state().state.open_path, typed);
+}
+
+#[test]
 fn a_broken_dataset_is_reported_not_fatal() {
     let dir = tempfile::tempdir().unwrap();
     let mut h = harness(Some(LoadRequest {
