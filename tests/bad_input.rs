@@ -69,7 +69,7 @@ fn not_a_dataset() {
     fails(&bad, &["neither data.mdb"]);
     let (_dir, text) = workdir();
     std::fs::write(&text, "hello").unwrap();
-    fails(&text, &["HDF5 signature"]);
+    fails(&text, &["HDF5 nor the MCAP signature"]);
     let (_dir, garbage) = workdir();
     std::fs::create_dir(&garbage).unwrap();
     std::fs::write(garbage.join("data.mdb"), vec![7u8; 20000]).unwrap();
