@@ -43,15 +43,7 @@ fn sigkill_during_export_leaves_nothing_or_a_complete_dataset() {
     let source_before = snapshot(&common::sample());
     let dir = tempfile::tempdir().unwrap();
     // Every episode, x3: the longest export the sample allows.
-    let all = dir.path().join("all.json");
-    let episodes: Vec<String> = (0..40)
-        .map(|i| format!(r#"{{"index": {i}, "selected": true}}"#))
-        .collect();
-    std::fs::write(
-        &all,
-        format!(r#"{{"version": 1, "episodes": [{}]}}"#, episodes.join(",")),
-    )
-    .unwrap();
+    let all = common::select_all(dir.path(), 40);
     // A seeded stream of kill moments (xorshift; no dependency needed for 24 numbers).
     let mut state: u64 = 0x5eed_5eed_1234_5678;
     let mut uniform = || {

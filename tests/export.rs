@@ -112,13 +112,7 @@ print(z["observations"].shape, z["observations"].dtype, z["actions"].shape, z["r
 print(int(z["timeouts"].sum()), int(z["terminals"].sum()), z["timeouts"].dtype, list(z["episode_ends"]))
 print(repr(float(z["rewards"][:750].sum())), repr(float(z["observations"][750, 0])))
 "#;
-    let o = std::process::Command::new(py)
-        .args(["-c", script, out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8(o.stdout).unwrap();
-    let lines: Vec<&str> = text.lines().collect();
+    let lines = common::python_lines(&py, script, &out);
     assert_eq!(
         lines[0],
         "['actions', 'episode_ends', 'observations', 'rewards', 'terminals', 'timeouts']"
@@ -193,15 +187,7 @@ fn bad_selections_and_existing_targets_are_refused_and_leave_nothing() {
 #[test]
 fn mcap_round_trip_is_identical_and_lists_the_foxglove_schemas() {
     let dir = tempfile::tempdir().unwrap();
-    let all = dir.path().join("all.json");
-    let episodes: Vec<String> = (0..40)
-        .map(|i| format!(r#"{{"index": {i}, "selected": true}}"#))
-        .collect();
-    std::fs::write(
-        &all,
-        format!(r#"{{"version": 1, "episodes": [{}]}}"#, episodes.join(",")),
-    )
-    .unwrap();
+    let all = common::select_all(dir.path(), 40);
     let out = dir.path().join("sample.mcap");
     let run = export(&[
         "--result",
@@ -244,13 +230,7 @@ counts = summary.statistics.channel_message_counts
 print(sorted((c.topic, counts[i]) for i, c in summary.channels.items()))
 print(sorted({c.compression for c in summary.chunk_indexes}))
 "#;
-    let o = std::process::Command::new(py)
-        .args(["-c", script, out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8(o.stdout).unwrap();
-    let lines: Vec<&str> = text.lines().collect();
+    let lines = common::python_lines(&py, script, &out);
     assert_eq!(
         lines[0],
         "['foxglove.FrameTransforms', 'foxglove.SceneUpdate', 'sift.Transition']"

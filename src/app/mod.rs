@@ -450,24 +450,8 @@ impl SiftApp {
                         let turns = outcome.result.turns.len();
                         let elapsed = job.started.elapsed().as_secs_f64();
                         if let Some(d) = &mut self.state.data {
-                            let n = d.ds.n_episodes();
-                            let mut min = vec![f64::NAN; n];
-                            let mut p10 = vec![f64::NAN; n];
-                            let mut conf = vec![f64::NAN; n];
-                            let first = d.ds.origin().first_episode;
-                            for e in &outcome.result.episodes {
-                                let i = e.index - first;
-                                conf[i] = e.confidence;
-                                min[i] = e.min;
-                                p10[i] = e.p10;
-                            }
-                            d.confidence = Some(conf);
-                            d.confidence_min = Some(min);
-                            d.confidence_p10 = Some(p10);
-                            d.step_probabilities = Some(Arc::new(outcome.step_probabilities));
-                            d.filter = Some(outcome.result);
+                            d.set_filter(outcome.result, Some(outcome.step_probabilities));
                             d.result_path = None;
-                            d.stored_selection = None;
                         }
                         self.state.theta = theta;
                         self.state.recompute();

@@ -184,6 +184,32 @@ fn bars(counts: &[u32], centre: impl Fn(usize) -> f64, width: f64) -> Vec<Bar> {
         .collect()
 }
 
+/// The bars of a histogram: all episodes (or experts and others stacked, by label), and the
+/// selection overlaid narrower. `counts` = [all, selected, expert].
+fn histogram_bars(
+    plot_ui: &mut egui_plot::PlotUi<'_>,
+    [all, selected, expert]: [&[u32]; 3],
+    label_mode: bool,
+    centre: impl Fn(usize) -> f64 + Copy,
+    width: f64,
+) {
+    if label_mode {
+        let other: Vec<u32> = all.iter().zip(expert).map(|(a, e)| a - e).collect();
+        let experts =
+            BarChart::new("expert (label)", bars(expert, centre, width)).color(palette::EXPERT);
+        let others = BarChart::new("other (label)", bars(&other, centre, width))
+            .color(palette::OTHER)
+            .stack_on(&[&experts]);
+        plot_ui.bar_chart(experts);
+        plot_ui.bar_chart(others);
+    } else {
+        plot_ui.bar_chart(BarChart::new("all", bars(all, centre, width)).color(palette::ALL));
+    }
+    plot_ui.bar_chart(
+        BarChart::new("selected", bars(selected, centre, width * 0.6)).color(palette::SELECTED),
+    );
+}
+
 /// The return histogram: all episodes, the selection overlaid, or ground truth.
 pub fn return_histogram_ui(ui: &mut Ui, state: &AppState) {
     let Some(bins) = state.selection.return_bins else {
@@ -198,28 +224,13 @@ pub fn return_histogram_ui(ui: &mut Ui, state: &AppState) {
         .y_axis_label("episodes")
         .allow_scroll(false)
         .show(ui, |plot_ui| {
-            if state.colouring == Colouring::Label && !s.returns_expert.is_empty() {
-                let other: Vec<u32> = s
-                    .returns_all
-                    .iter()
-                    .zip(&s.returns_expert)
-                    .map(|(a, e)| a - e)
-                    .collect();
-                let experts = BarChart::new("expert (label)", bars(&s.returns_expert, centre, w))
-                    .color(palette::EXPERT);
-                let others = BarChart::new("other (label)", bars(&other, centre, w))
-                    .color(palette::OTHER)
-                    .stack_on(&[&experts]);
-                plot_ui.bar_chart(experts);
-                plot_ui.bar_chart(others);
-            } else {
-                plot_ui.bar_chart(
-                    BarChart::new("all", bars(&s.returns_all, centre, w)).color(palette::ALL),
-                );
-            }
-            plot_ui.bar_chart(
-                BarChart::new("selected", bars(&s.returns_selected, centre, w * 0.6))
-                    .color(palette::SELECTED),
+            let label_mode = state.colouring == Colouring::Label && !s.returns_expert.is_empty();
+            histogram_bars(
+                plot_ui,
+                [&s.returns_all, &s.returns_selected, &s.returns_expert],
+                label_mode,
+                centre,
+                w,
             );
         });
 }
@@ -250,29 +261,16 @@ pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Comm
         .include_x(1.0)
         .include_y(0.0)
         .show(ui, |plot_ui| {
-            if label_mode {
-                let other: Vec<u32> = s
-                    .confidence_all
-                    .iter()
-                    .zip(&s.confidence_expert)
-                    .map(|(a, e)| a - e)
-                    .collect();
-                let experts =
-                    BarChart::new("expert (label)", bars(&s.confidence_expert, centre, w))
-                        .color(palette::EXPERT);
-                let others = BarChart::new("other (label)", bars(&other, centre, w))
-                    .color(palette::OTHER)
-                    .stack_on(&[&experts]);
-                plot_ui.bar_chart(experts);
-                plot_ui.bar_chart(others);
-            } else {
-                plot_ui.bar_chart(
-                    BarChart::new("all", bars(&s.confidence_all, centre, w)).color(palette::ALL),
-                );
-            }
-            plot_ui.bar_chart(
-                BarChart::new("selected", bars(&s.confidence_selected, centre, w * 0.6))
-                    .color(palette::SELECTED),
+            histogram_bars(
+                plot_ui,
+                [
+                    &s.confidence_all,
+                    &s.confidence_selected,
+                    &s.confidence_expert,
+                ],
+                label_mode,
+                centre,
+                w,
             );
             plot_ui.vline(
                 VLine::new(format!("theta_conf {theta:.3}"), theta)

@@ -138,30 +138,41 @@ impl DatasetView {
 
     /// Takes the confidences of a result file.
     pub fn set_result(&mut self, loaded: LoadedResult) {
-        let first = self.ds.origin().first_episode;
         self.warnings.extend(loaded.warnings.iter().cloned());
-        self.confidence = loaded.confidence.clone();
-        self.stored_selection = if loaded.confidence.is_none() {
-            Some(loaded.selected.clone())
-        } else {
-            None
-        };
-        if let Some(f) = &loaded.filter {
-            let pick = |get: fn(&sift::filter::EpisodeScore) -> f64| {
-                let mut v = vec![f64::NAN; self.ds.n_episodes()];
-                for e in &f.episodes {
-                    if let Some(i) = e.index.checked_sub(first).filter(|&i| i < v.len()) {
-                        v[i] = get(e);
-                    }
-                }
-                v
-            };
-            self.confidence_min = Some(pick(|e| e.min));
-            self.confidence_p10 = Some(pick(|e| e.p10));
+        match loaded.filter {
+            Some(f) => self.set_filter(f, loaded.step_probabilities),
+            None => {
+                // A minimal selection: no scores, only what it selects.
+                self.confidence = None;
+                self.confidence_min = None;
+                self.confidence_p10 = None;
+                self.step_probabilities = None;
+                self.filter = None;
+                self.stored_selection = Some(loaded.selected);
+            }
         }
-        self.step_probabilities = loaded.step_probabilities.map(Arc::new);
-        self.filter = loaded.filter;
         self.result_path = Some(loaded.path);
+    }
+
+    /// Takes a filter result (from a file or a run in the app): the per-episode columns are
+    /// derived from its episode scores, in one place.
+    pub fn set_filter(&mut self, result: FilterResult, step_probabilities: Option<Vec<f32>>) {
+        let first = self.ds.origin().first_episode;
+        let column = |get: fn(&sift::filter::EpisodeScore) -> f64| {
+            let mut v = vec![f64::NAN; self.ds.n_episodes()];
+            for e in &result.episodes {
+                if let Some(i) = e.index.checked_sub(first).filter(|&i| i < v.len()) {
+                    v[i] = get(e);
+                }
+            }
+            v
+        };
+        self.confidence = Some(column(|e| e.confidence));
+        self.confidence_min = Some(column(|e| e.min));
+        self.confidence_p10 = Some(column(|e| e.p10));
+        self.step_probabilities = step_probabilities.map(Arc::new);
+        self.stored_selection = None;
+        self.filter = Some(result);
     }
 
     /// The columns the selection is computed from.

@@ -54,6 +54,17 @@ fn loaded_sample() -> Harness<'static, SiftApp> {
     h
 }
 
+/// The loaded dataset's confidences.
+fn confidence(app: &SiftApp) -> &[f64] {
+    app.state
+        .data
+        .as_ref()
+        .unwrap()
+        .confidence
+        .as_deref()
+        .unwrap()
+}
+
 /// What the core computes for the app's current theta and overrides.
 fn core_view(app: &SiftApp) -> SelectionView {
     let data = app.state.data.as_ref().unwrap();
@@ -140,14 +151,7 @@ fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
         app.state.selection, core,
         "selection, histograms and summary match the core"
     );
-    let conf = app
-        .state
-        .data
-        .as_ref()
-        .unwrap()
-        .confidence
-        .as_ref()
-        .unwrap();
+    let conf = confidence(app);
     let expected = conf.iter().filter(|&&c| c >= theta).count();
     assert_eq!(core.summary.episodes, expected);
     assert!(
@@ -185,14 +189,7 @@ fn overrides_and_table_sorting() {
     h.get_by_label("confidence").click();
     h.run_steps(2);
     let app = h.state();
-    let conf = app
-        .state
-        .data
-        .as_ref()
-        .unwrap()
-        .confidence
-        .as_ref()
-        .unwrap();
+    let conf = confidence(app);
     let order = &app.state.table.order;
     assert_eq!(order.len(), 40);
     assert!(

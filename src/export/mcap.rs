@@ -126,6 +126,33 @@ fn v3(v: &[f32]) -> Vector3 {
     }
 }
 
+/// No rotation.
+const IDENTITY: Quaternion = Quaternion {
+    x: 0.0,
+    y: 0.0,
+    z: 0.0,
+    w: 1.0,
+};
+
+/// A stored (x, y, z, w) quaternion.
+fn quat(q: &[f32]) -> Quaternion {
+    Quaternion {
+        x: f64::from(q[0]),
+        y: f64::from(q[1]),
+        z: f64::from(q[2]),
+        w: f64::from(q[3]),
+    }
+}
+
+/// A vector with three equal components (a cube's or sphere's size).
+fn cube3(side: f64) -> Vector3 {
+    Vector3 {
+        x: side,
+        y: side,
+        z: side,
+    }
+}
+
 fn colour(r: f64, g: f64, b: f64, a: f64) -> Color {
     Color { r, g, b, a }
 }
@@ -147,13 +174,7 @@ pub fn write_mcap(
     let layout = source.layout().clone();
     let n = source.n_rows();
     let d = layout.obs_dim();
-    let ends = source.episode_ends();
-    if n == 0 || ends.is_empty() {
-        return Err(SiftError::Empty {
-            path: target.to_path_buf(),
-            what: "nothing to write".into(),
-        });
-    }
+    let ends = crate::formats::nonempty_ends(source, target)?;
     let position = layout.range(FieldName::ObjectPosition);
     let orientation = layout.range(FieldName::ObjectOrientation);
     let tips = layout.range(FieldName::FingertipPosition);
@@ -248,12 +269,7 @@ pub fn write_mcap(
                                 y: 0.0,
                                 z: -0.005,
                             }),
-                            orientation: Some(Quaternion {
-                                x: 0.0,
-                                y: 0.0,
-                                z: 0.0,
-                                w: 1.0,
-                            }),
+                            orientation: Some(IDENTITY),
                         }),
                         size: Some(Vector3 {
                             x: 2.0 * f64::from(ARENA_RADIUS_M),
@@ -272,23 +288,10 @@ pub fn write_mcap(
                     frame_locked: true,
                     cubes: vec![CubePrimitive {
                         pose: Some(Pose {
-                            position: Some(Vector3 {
-                                x: 0.0,
-                                y: 0.0,
-                                z: 0.0,
-                            }),
-                            orientation: Some(Quaternion {
-                                x: 0.0,
-                                y: 0.0,
-                                z: 0.0,
-                                w: 1.0,
-                            }),
+                            position: Some(cube3(0.0)),
+                            orientation: Some(IDENTITY),
                         }),
-                        size: Some(Vector3 {
-                            x: 2.0 * f64::from(CUBE_HALF_SIDE_M),
-                            y: 2.0 * f64::from(CUBE_HALF_SIDE_M),
-                            z: 2.0 * f64::from(CUBE_HALF_SIDE_M),
-                        }),
+                        size: Some(cube3(2.0 * f64::from(CUBE_HALF_SIDE_M))),
                         color: Some(colour(0.9, 0.9, 0.9, 1.0)),
                     }],
                     ..SceneEntity::default()
@@ -327,18 +330,9 @@ pub fn write_mcap(
                         Task::Push => entity.spheres.push(SpherePrimitive {
                             pose: Some(Pose {
                                 position: Some(v3(g)),
-                                orientation: Some(Quaternion {
-                                    x: 0.0,
-                                    y: 0.0,
-                                    z: 0.0,
-                                    w: 1.0,
-                                }),
+                                orientation: Some(IDENTITY),
                             }),
-                            size: Some(Vector3 {
-                                x: 0.04,
-                                y: 0.04,
-                                z: 0.04,
-                            }),
+                            size: Some(cube3(0.04)),
                             color: Some(gold),
                         }),
                         Task::Lift => {
@@ -347,18 +341,9 @@ pub fn write_mcap(
                             entity.cubes.push(CubePrimitive {
                                 pose: Some(Pose {
                                     position: Some(v3(&p)),
-                                    orientation: Some(Quaternion {
-                                        x: f64::from(q[0]),
-                                        y: f64::from(q[1]),
-                                        z: f64::from(q[2]),
-                                        w: f64::from(q[3]),
-                                    }),
+                                    orientation: Some(quat(&q)),
                                 }),
-                                size: Some(Vector3 {
-                                    x: side,
-                                    y: side,
-                                    z: side,
-                                }),
+                                size: Some(cube3(side)),
                                 color: Some(gold),
                             });
                         }
@@ -389,21 +374,11 @@ pub fn write_mcap(
                     t.timestamp = Some(timestamp(time_ns));
                     if k == 0 {
                         t.translation = Some(v3(&o[position.clone()]));
-                        t.rotation = Some(Quaternion {
-                            x: f64::from(q[0]),
-                            y: f64::from(q[1]),
-                            z: f64::from(q[2]),
-                            w: f64::from(q[3]),
-                        });
+                        t.rotation = Some(quat(q));
                     } else {
                         let tip = tips.start + 3 * (k - 1);
                         t.translation = Some(v3(&o[tip..tip + 3]));
-                        t.rotation = Some(Quaternion {
-                            x: 0.0,
-                            y: 0.0,
-                            z: 0.0,
-                            w: 1.0,
-                        });
+                        t.rotation = Some(IDENTITY);
                     }
                 }
                 buf.clear();

@@ -52,13 +52,7 @@ pub fn write_npz(
 ) -> Result<()> {
     let n = source.n_rows();
     let d = source.layout().obs_dim();
-    let ends = source.episode_ends();
-    if n == 0 || ends.is_empty() {
-        return Err(SiftError::Empty {
-            path: target.to_path_buf(),
-            what: "nothing to write".into(),
-        });
-    }
+    let ends = crate::formats::nonempty_ends(source, target)?;
     let blocks = n.div_ceil(NPZ_BLOCK_ROWS);
     let total = 5 * blocks + 1;
     let mut done = 0;

@@ -110,11 +110,7 @@ impl ArrayReader for Hdf5Reader {
         self.check_type(name, &ds, true, 4)?;
         self.read_rows(name, &ds, rows, out)?;
         if let Some(hook) = hook {
-            use rayon::prelude::*;
-            let block_rows = 4096;
-            out.par_chunks_mut(block_rows * width.max(1))
-                .enumerate()
-                .for_each(|(i, piece)| hook(i * block_rows, piece));
+            super::hook_in_blocks(out, width, hook);
         }
         Ok(())
     }

@@ -177,11 +177,7 @@ impl ArrayReader for McapReader {
             .ok_or_else(|| bad(&self.path, format!("{name}: rows {rows:?} out of range")))?;
         out.copy_from_slice(piece);
         if let Some(hook) = hook {
-            use rayon::prelude::*;
-            let block_rows = 4096;
-            out.par_chunks_mut(block_rows * w)
-                .enumerate()
-                .for_each(|(i, piece)| hook(i * block_rows, piece));
+            super::hook_in_blocks(out, width, hook);
         }
         Ok(())
     }

@@ -87,6 +87,16 @@ impl Default for ReadOptions {
 /// A transform of freshly decoded rows: `(first_row, piece)`.
 pub type RowHook<'a> = &'a (dyn Fn(usize, &mut [f32]) + Sync);
 
+/// Runs `hook` over `out` in blocks of whole rows, in parallel: for readers that decode a whole
+/// range at once (HDF5, MCAP) rather than chunk by chunk.
+pub fn hook_in_blocks(out: &mut [f32], width: usize, hook: RowHook<'_>) {
+    use rayon::prelude::*;
+    const BLOCK_ROWS: usize = 4096;
+    out.par_chunks_mut(BLOCK_ROWS * width.max(1))
+        .enumerate()
+        .for_each(|(i, piece)| hook(i * BLOCK_ROWS, piece));
+}
+
 /// Random access to the named arrays of one dataset file.
 pub trait ArrayReader {
     /// The shape of an array, or `None` if it does not exist.
@@ -476,6 +486,19 @@ pub enum Overwrite {
     Replace,
 }
 
+/// The episode ends of a source about to be written, or [`SiftError::Empty`] naming the target
+/// when there is nothing to write (every writer refuses to create an empty dataset).
+pub fn nonempty_ends(source: &dyn RowSource, target: &Path) -> Result<Vec<i64>> {
+    let ends = source.episode_ends();
+    if source.n_rows() == 0 || ends.is_empty() {
+        return Err(SiftError::Empty {
+            path: target.to_path_buf(),
+            what: "nothing to write".into(),
+        });
+    }
+    Ok(ends)
+}
+
 /// Progress and cancellation hook of a long write: called after each chunk with
 /// (chunks done, chunks in all); an `Err` (for example [`SiftError::Cancelled`]) stops the write.
 pub type ProgressFn<'a> = &'a (dyn Fn(usize, usize) -> Result<()> + Sync);
@@ -542,13 +565,7 @@ where
 {
     let n = source.n_rows();
     let d = source.layout().obs_dim();
-    let ends = source.episode_ends();
-    if n == 0 || ends.is_empty() {
-        return Err(SiftError::Empty {
-            path: target.to_path_buf(),
-            what: "nothing to write".into(),
-        });
-    }
+    let ends = nonempty_ends(source, target)?;
     let chunk_rows = options.chunk_rows.max(1);
     let total_chunks = 4 * n.div_ceil(chunk_rows) + 1;
     let done = std::sync::atomic::AtomicUsize::new(0);

@@ -106,3 +106,32 @@ pub fn python() -> Option<PathBuf> {
     eprintln!("SKIP: no Python with zarr<3 and lmdb (run ./scripts/test to set one up)");
     None
 }
+
+/// Writes a minimal selection file selecting episodes `0..n` and returns its path.
+pub fn select_all(dir: &Path, n: usize) -> PathBuf {
+    let path = dir.join("all.json");
+    let episodes: Vec<String> = (0..n)
+        .map(|i| format!(r#"{{"index": {i}, "selected": true}}"#))
+        .collect();
+    std::fs::write(
+        &path,
+        format!(r#"{{"version": 1, "episodes": [{}]}}"#, episodes.join(",")),
+    )
+    .unwrap();
+    path
+}
+
+/// Runs a Python script with one file argument; returns its stdout lines (panics with stderr).
+pub fn python_lines(py: &Path, script: &str, arg: &Path) -> Vec<String> {
+    let o = std::process::Command::new(py)
+        .args(["-c", script])
+        .arg(arg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(str::to_owned)
+        .collect()
+}
