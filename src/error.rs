@@ -154,6 +154,14 @@ pub enum SiftError {
         /// What is wrong with it.
         message: String,
     },
+    /// A policy directory is incomplete or malformed.
+    #[error("{path}: policy: {message}")]
+    PolicyFile {
+        /// The offending file inside the policy directory.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// The target of a write exists and replacing it was not asked for.
     #[error("{path}: already exists (pass --force to replace it)")]
     Exists {
@@ -177,6 +185,32 @@ pub enum SiftError {
 }
 
 impl SiftError {
+    /// The variant's name, for tallies of outcomes (the corruption campaign) and logs.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            SiftError::Io { .. } => "Io",
+            SiftError::NotFound { .. } => "NotFound",
+            SiftError::UnknownFormat { .. } => "UnknownFormat",
+            SiftError::Lmdb { .. } => "Lmdb",
+            SiftError::Array { .. } => "Array",
+            SiftError::MissingArray { .. } => "MissingArray",
+            SiftError::Dtype { .. } => "Dtype",
+            SiftError::Shape { .. } => "Shape",
+            SiftError::EpisodeEnds { .. } => "EpisodeEnds",
+            SiftError::Empty { .. } => "Empty",
+            SiftError::NonFinite { .. } => "NonFinite",
+            SiftError::UnknownObsDim { .. } => "UnknownObsDim",
+            SiftError::Layout { .. } => "Layout",
+            SiftError::Labels { .. } => "Labels",
+            SiftError::ResultFile { .. } => "ResultFile",
+            SiftError::PolicyFile { .. } => "PolicyFile",
+            SiftError::Exists { .. } => "Exists",
+            SiftError::Write { .. } => "Write",
+            SiftError::InvalidArgument(_) => "InvalidArgument",
+            SiftError::Cancelled => "Cancelled",
+        }
+    }
+
     /// Builds an [`SiftError::Io`], mapping "not found" to [`SiftError::NotFound`].
     pub fn io(path: impl Into<PathBuf>, action: &'static str, source: std::io::Error) -> Self {
         let path = path.into();

@@ -5,6 +5,7 @@
 //! never touches a UI, and takes every random seed explicitly; `src/cli` and `src/app` are thin
 //! layers over it. See `docs/ARCHITECTURE.md`.
 
+pub mod bc;
 pub mod dataset;
 pub mod error;
 pub mod export;

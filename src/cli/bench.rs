@@ -27,6 +27,8 @@ pub enum BenchCommand {
     Select(SelectArgs),
     /// Export every (or every other) episode of a dataset and report MB/s written.
     Export(ExportBenchArgs),
+    /// Seeded corruption campaign against every reader; counts outcomes, fails on a panic or crash.
+    Corrupt(super::corrupt::CorruptArgs),
 }
 
 /// Arguments of `sift bench select`.
@@ -287,6 +289,16 @@ pub fn progress_bar(message: &'static str) -> ProgressBar {
     bar
 }
 
+/// Prints a line above the bar, or plainly on stderr when the bar is hidden (not a terminal),
+/// so logs of a non-interactive run keep the phase and turn lines.
+pub fn bar_line(bar: &ProgressBar, line: String) {
+    if bar.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
 fn peak_rss_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -347,6 +359,7 @@ fn dir_size(path: &std::path::Path) -> u64 {
 /// Runs a benchmark.
 pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
     match cmd {
+        BenchCommand::Corrupt(args) => return super::corrupt::run(args),
         BenchCommand::Tile(args) => {
             let src = formats::read(&args.src, &ReadOptions::default())?;
             let tiled = Tiled::to_transitions(&src, args.transitions);

@@ -143,7 +143,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         Progress::TurnDone {
             turn, n_selected, ..
         } => {
-            bar.println(format!("turn {turn}: {n_selected} episodes selected"));
+            super::bench::bar_line(&bar, format!("turn {turn}: {n_selected} episodes selected"));
         }
     })?;
     bar.finish_and_clear();

@@ -9,15 +9,18 @@ macro_rules! outln {
     }};
 }
 
+mod act;
 mod augment;
 mod bench;
 mod convert;
+mod corrupt;
 mod export;
 mod figure;
 mod filter;
 mod inspect;
 #[cfg(feature = "rerun")]
 mod rerun;
+mod train_bc;
 mod validate;
 #[cfg(feature = "app")]
 mod view;
@@ -52,6 +55,10 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Score every episode with the semi-supervised expert classifier; writes RESULT.json.
     Filter(filter::FilterArgs),
+    /// Behavioural cloning on a selection: augmented pretraining, raw fine-tuning; writes a policy.
+    TrainBc(train_bc::TrainBcArgs),
+    /// Run a policy: observations on stdin (raw f32 rows or JSON lines), actions on stdout.
+    Act(act::ActArgs),
     /// Write the selected episodes of a result (optionally x3 augmented) as v1 or .npz.
     Export(export::ExportArgs),
     /// Write the dataset followed by its -120 and -240 degree rotated copies (v1 format).
@@ -226,6 +233,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Augment(args)) => augment::run(&args),
         Some(Command::Export(args)) => export::run(&args),
         Some(Command::Filter(args)) => filter::run(&args),
+        Some(Command::TrainBc(args)) => train_bc::run(&args),
+        Some(Command::Act(args)) => act::run(&args),
         Some(Command::Bench(cmd)) => bench::run(&cmd),
         Some(Command::Figure(cmd)) => figure::run(&cmd),
         #[cfg(feature = "app")]

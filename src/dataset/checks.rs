@@ -14,6 +14,13 @@ use crate::trifinger::{CUBE_HALF_SIDE_M, keypoints, kinematics, reward};
 const COPY_TOL: f32 = 1e-6;
 /// Tolerance for derived values (a mean of keypoints, a recomputed reward).
 const DERIVED_TOL: f32 = 1e-4;
+/// Relative tolerance of a recomputed reward (about 10 x the largest difference measured). Rewards
+/// far from the goal are small (1e-3), so an
+/// absolute tolerance would let a corrupted reward through; on the shared simulated datasets the
+/// largest relative difference is 1.7e-6 (the f32 rounding of the stored values).
+const REWARD_REL_TOL: f32 = 2e-5;
+/// Absolute floor of the reward tolerance.
+const REWARD_ABS_TOL: f32 = 1e-7;
 /// Tolerance of forward kinematics against the stored tips (m). On the simulated datasets the
 /// median error is 1e-8 m and the 99th percentile 1.6e-5 m, but about 1 row in 2,500 (joints at a
 /// limit, fingers in contact) is off by up to 6.2e-4 m; a corrupted joint angle moves a tip by
@@ -257,7 +264,7 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
             }
             let next = row(r + 1);
             let expected = reward::reward(&next[ag.clone()], &next[dg.clone()]);
-            (expected - ds.rewards()[r]).abs() > DERIVED_TOL
+            (expected - ds.rewards()[r]).abs() > REWARD_REL_TOL * expected.abs() + REWARD_ABS_TOL
         }),
     );
 

@@ -11,4 +11,5 @@ pub mod run;
 pub use config::{FilterConfig, NegativeMix, SeedRule, Threshold};
 pub use run::{
     EpisodeScore, FilterOutcome, FilterResult, Progress, TurnSummary, adaptive_threshold, run,
+    top_fraction,
 };

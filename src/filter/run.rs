@@ -113,7 +113,9 @@ pub struct FilterResult {
 /// Version of [`FilterResult`]'s format.
 pub const RESULT_VERSION: u32 = 1;
 
-fn top_fraction(returns: &[f64], fraction: f64) -> Vec<usize> {
+/// The `fraction` of episodes with the highest returns (at least one), ascending indices; ties
+/// broken by index. The return baselines (top 10 %, top 50 %) of the filter and of BC.
+pub fn top_fraction(returns: &[f64], fraction: f64) -> Vec<usize> {
     let mut order: Vec<usize> = (0..returns.len()).collect();
     // Ties broken by index so the order is stable.
     order.sort_by(|&a, &b| returns[b].total_cmp(&returns[a]).then(a.cmp(&b)));

@@ -133,6 +133,30 @@ fn prepare(target: &Path, overwrite: Overwrite) -> Result<PathBuf> {
     temp_path(target)
 }
 
+/// Below this many free bytes after a failed write, the failure is put down to a full disk.
+const FULL_BELOW_BYTES: u64 = 4 << 20;
+
+/// A write that failed on a (nearly) full file system says so: LMDB reports a full disk as an
+/// I/O error, HDF5 and zip writers in their own words. The temporary is already gone, so the
+/// free space measured is what the user has.
+fn explain_full(target: &Path, error: SiftError) -> SiftError {
+    if matches!(error, SiftError::Exists { .. } | SiftError::Cancelled) {
+        return error;
+    }
+    let dir = parent(target);
+    match rustix::fs::statvfs(&dir) {
+        Ok(st) if st.f_bavail.saturating_mul(st.f_frsize) < FULL_BELOW_BYTES => SiftError::Write {
+            path: target.to_path_buf(),
+            message: format!(
+                "no space left on the device ({} bytes free in {}): {error}",
+                st.f_bavail.saturating_mul(st.f_frsize),
+                dir.display()
+            ),
+        },
+        _ => error,
+    }
+}
+
 /// Creates a temporary directory, lets `fill` write into it, and renames it to `target`.
 pub fn write_dir(
     target: &Path,
@@ -147,7 +171,7 @@ pub fn write_dir(
     if result.is_err() {
         remove_any(&tmp);
     }
-    result
+    result.map_err(|e| explain_full(target, e))
 }
 
 /// Lets `fill` create a file at a temporary path (for writers that open their own files, such
@@ -168,7 +192,7 @@ pub fn write_path(
     if result.is_err() {
         remove_any(&tmp);
     }
-    result
+    result.map_err(|e| explain_full(target, e))
 }
 
 /// Creates a temporary file, lets `fill` write it, syncs it and renames it to `target`.
@@ -189,7 +213,7 @@ pub fn write_file(
     if result.is_err() {
         remove_any(&tmp);
     }
-    result
+    result.map_err(|e| explain_full(target, e))
 }
 
 #[cfg(test)]

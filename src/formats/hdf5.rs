@@ -135,3 +135,62 @@ impl ArrayReader for Hdf5Reader {
         Ok(out)
     }
 }
+
+/// Rows per HDF5 chunk of the files [`write_rrc22`] writes.
+const RRC22_CHUNK_ROWS: usize = 4096;
+
+/// Writes `ds` as an RRC22 HDF5 file (observations permuted into the RRC22 field order,
+/// deflate-compressed chunks), atomically. Used to make test and campaign inputs in the
+/// challenge-era format from any dataset.
+pub fn write_rrc22(ds: &crate::Dataset, target: &Path, overwrite: super::Overwrite) -> Result<()> {
+    use crate::dataset::{Layout, LayoutKind};
+    let from = ds.layout();
+    let to = Layout::new(from.task, LayoutKind::Rrc22);
+    let d = to.obs_dim();
+    let n = ds.n_transitions();
+    let mut obs = vec![0.0f32; n * d];
+    for (dst, src) in obs
+        .chunks_exact_mut(d)
+        .zip(ds.observations().chunks_exact(d))
+    {
+        for f in from.fields() {
+            dst[to.range(f.name)].copy_from_slice(&src[f.range.clone()]);
+        }
+    }
+    let err = |array: &str, e: rust_hdf5::Hdf5Error| SiftError::Write {
+        path: target.to_path_buf(),
+        message: format!("{array}: {e}"),
+    };
+    super::atomic::write_path(target, overwrite, |tmp| {
+        let file = H5File::create(tmp).map_err(|e| err("file", e))?;
+        let rows = RRC22_CHUNK_ROWS.min(n).max(1);
+        file.new_dataset::<f32>()
+            .shape([n, d])
+            .chunk(&[rows, d])
+            .deflate(4)
+            .create("observations")
+            .and_then(|a| a.write_raw(&obs))
+            .map_err(|e| err("observations", e))?;
+        file.new_dataset::<f32>()
+            .shape([n, crate::dataset::layout::ACTION_DIM])
+            .chunk(&[rows, crate::dataset::layout::ACTION_DIM])
+            .deflate(4)
+            .create("actions")
+            .and_then(|a| a.write_raw(ds.actions()))
+            .map_err(|e| err("actions", e))?;
+        file.new_dataset::<f32>()
+            .shape([n])
+            .chunk(&[rows])
+            .deflate(4)
+            .create("rewards")
+            .and_then(|a| a.write_raw(ds.rewards()))
+            .map_err(|e| err("rewards", e))?;
+        let ends = ds.episode_ends();
+        file.new_dataset::<i64>()
+            .shape([ends.len()])
+            .create("episode_ends")
+            .and_then(|a| a.write_raw(&ends))
+            .map_err(|e| err("episode_ends", e))?;
+        file.close().map_err(|e| err("file", e))
+    })
+}

@@ -52,35 +52,80 @@ fn read_u64(buf: &[u8], at: usize) -> Option<u64> {
         .map(u64::from_le_bytes)
 }
 
-/// Checks the meta pages of `data.mdb` before it is memory-mapped.
+/// Offset of the main database's record (`mm_dbs[MAIN_DBI]`) inside a meta page.
+const META_MAIN_DB_OFFSET: usize = PAGE_HEADER_BYTES + 72;
+/// Offsets inside an `MDB_db` record.
+const DB_DEPTH_OFFSET: usize = 6;
+const DB_ENTRIES_OFFSET: usize = 32;
+const DB_ROOT_OFFSET: usize = 40;
+/// Page flags.
+const P_BRANCH: u16 = 0x01;
+const P_LEAF: u16 = 0x02;
+const P_OVERFLOW: u16 = 0x04;
+/// Node flag: the value lives in overflow pages.
+const F_BIGDATA: u16 = 0x01;
+/// Size of a node header (`mn_lo, mn_hi, mn_flags, mn_ksize`).
+const NODE_HEADER_BYTES: usize = 8;
+/// LMDB's "no page" (an empty database's root).
+const P_INVALID: u64 = u64::MAX;
+/// LMDB's own limit on the depth of a B-tree is far lower; anything deeper is corrupt.
+const MAX_TREE_DEPTH: u16 = 64;
+
+/// What the live meta page says.
+#[derive(Debug, Clone, Copy)]
+struct Meta {
+    page_size: usize,
+    last_page: u64,
+    root: u64,
+    depth: u16,
+    entries: u64,
+}
+
+fn read_u16(buf: &[u8], at: usize) -> Option<u16> {
+    buf.get(at..at + 2)
+        .and_then(|b| b.try_into().ok())
+        .map(u16::from_le_bytes)
+}
+
+/// Checks the meta pages and the whole B-tree of `data.mdb` before it is memory-mapped.
 ///
-/// LMDB trusts its file: a truncated `data.mdb` makes it touch pages past the end of the map,
-/// which is a SIGBUS, not an error. Reading the two meta pages first turns that into a clear
-/// message naming the file.
+/// LMDB trusts its file: a truncated `data.mdb` makes it touch pages past the end of the map
+/// (a SIGBUS), and a flipped bit in a branch or leaf page sends it to a wild page number or
+/// offset (a SIGSEGV), not an error. Reading the two meta pages and walking every branch and
+/// leaf page (headers, node offsets, child and overflow page numbers, value sizes, the entry
+/// count) first turns all of that into a clear message naming the file and the page. It reads
+/// only the tree pages and the first page of each overflow run: a few hundred kilobytes for a
+/// dataset of gigabytes.
 pub fn check_data_file(dir: &Path) -> Result<u64> {
     let path = dir.join(DATA_FILE);
-    let mut file = File::open(&path).map_err(|e| SiftError::io(&path, "opening", e))?;
+    let file = File::open(&path).map_err(|e| SiftError::io(&path, "opening", e))?;
     let file_len = file
         .metadata()
         .map_err(|e| SiftError::io(&path, "reading metadata of", e))?
         .len();
+    let meta = read_meta(&path, &file, file_len)?;
+    check_tree(&path, &file, &meta)?;
+    Ok(file_len)
+}
+
+fn read_meta(path: &Path, mut file: &File, file_len: u64) -> Result<Meta> {
     let mut head = vec![0u8; 2 * 65536];
     let mut got = 0;
     while got < head.len() {
         match file.read(&mut head[got..]) {
             Ok(0) => break,
             Ok(n) => got += n,
-            Err(e) => return Err(SiftError::io(&path, "reading", e)),
+            Err(e) => return Err(SiftError::io(path, "reading", e)),
         }
     }
     head.truncate(got);
     if read_u32(&head, META_MAGIC_OFFSET) != Some(LMDB_MAGIC) {
-        return Err(lmdb_err(&path, "not an LMDB data file (bad magic number)"));
+        return Err(lmdb_err(path, "not an LMDB data file (bad magic number)"));
     }
     let page_size = read_u32(&head, META_PAGE_SIZE_OFFSET).unwrap_or(0) as usize;
     if !(512..=65536).contains(&page_size) || !page_size.is_power_of_two() {
         return Err(lmdb_err(
-            &path,
+            path,
             format!("corrupt meta page (page size {page_size})"),
         ));
     }
@@ -89,28 +134,194 @@ pub fn check_data_file(dir: &Path) -> Result<u64> {
         let magic = read_u32(&head, base + META_MAGIC_OFFSET);
         let last = read_u64(&head, base + META_LAST_PAGE_OFFSET);
         let txn = read_u64(&head, base + META_TXN_ID_OFFSET);
-        match (magic, last, txn) {
-            (Some(LMDB_MAGIC), Some(last), Some(txn)) => Some((txn, last)),
+        let db = base + META_MAIN_DB_OFFSET;
+        let root = read_u64(&head, db + DB_ROOT_OFFSET);
+        let depth = read_u16(&head, db + DB_DEPTH_OFFSET);
+        let entries = read_u64(&head, db + DB_ENTRIES_OFFSET);
+        match (magic, last, txn, root, depth, entries) {
+            (Some(LMDB_MAGIC), Some(last), Some(txn), Some(root), Some(depth), Some(entries)) => {
+                Some((txn, last, root, depth, entries))
+            }
             _ => None,
         }
     });
-    let (_, last_page) = metas
+    let (_, last_page, root, depth, entries) = metas
         .iter()
         .flatten()
         .max()
         .copied()
-        .ok_or_else(|| lmdb_err(&path, "truncated: no valid meta page"))?;
+        .ok_or_else(|| lmdb_err(path, "truncated: no valid meta page"))?;
     let needed = last_page
         .checked_add(1)
         .and_then(|p| p.checked_mul(page_size as u64))
-        .ok_or_else(|| lmdb_err(&path, format!("corrupt meta page (last page {last_page})")))?;
+        .ok_or_else(|| lmdb_err(path, format!("corrupt meta page (last page {last_page})")))?;
     if file_len < needed {
         return Err(lmdb_err(
-            &path,
+            path,
             format!("truncated: the file has {file_len} bytes, its meta page needs {needed}"),
         ));
     }
-    Ok(file_len)
+    Ok(Meta {
+        page_size,
+        last_page,
+        root,
+        depth,
+        entries,
+    })
+}
+
+/// Walks the main database's B-tree from its root (see [`check_data_file`]).
+fn check_tree(path: &Path, file: &File, meta: &Meta) -> Result<()> {
+    use std::os::unix::fs::FileExt;
+    if meta.root == P_INVALID {
+        return if meta.entries == 0 {
+            Ok(())
+        } else {
+            Err(lmdb_err(path, "corrupt meta page (entries without a root)"))
+        };
+    }
+    if meta.depth == 0 || meta.depth > MAX_TREE_DEPTH {
+        return Err(lmdb_err(
+            path,
+            format!("corrupt meta page (tree depth {})", meta.depth),
+        ));
+    }
+    let ps = meta.page_size;
+    let mut page = vec![0u8; ps];
+    let mut first = [0u8; PAGE_HEADER_BYTES];
+    let mut seen = std::collections::HashSet::new();
+    let mut leaf_entries = 0u64;
+    // (page number, its level: 1 = the root)
+    let mut stack = vec![(meta.root, 1u16)];
+    let bad = |pgno: u64, what: String| lmdb_err(path, format!("corrupt page {pgno}: {what}"));
+    let in_file = |pgno: u64| pgno >= 2 && pgno <= meta.last_page;
+    while let Some((pgno, level)) = stack.pop() {
+        if !in_file(pgno) {
+            return Err(lmdb_err(
+                path,
+                format!(
+                    "corrupt tree: page number {pgno} outside 2..={}",
+                    meta.last_page
+                ),
+            ));
+        }
+        if !seen.insert(pgno) {
+            return Err(bad(pgno, "reached twice (a cycle)".into()));
+        }
+        file.read_exact_at(&mut page, pgno * ps as u64)
+            .map_err(|e| SiftError::io(path, "reading", e))?;
+        if read_u64(&page, 0) != Some(pgno) {
+            return Err(bad(pgno, "its header names another page".into()));
+        }
+        let flags = read_u16(&page, 10).unwrap_or(0);
+        let lower = usize::from(read_u16(&page, 12).unwrap_or(0));
+        let upper = usize::from(read_u16(&page, 14).unwrap_or(0));
+        let is_leaf = match flags & !0x10 {
+            P_BRANCH => false,
+            P_LEAF => true,
+            other => return Err(bad(pgno, format!("page flags {other:#x}"))),
+        };
+        if is_leaf != (level == meta.depth) {
+            return Err(bad(
+                pgno,
+                format!(
+                    "a {} at level {level} of a tree of depth {}",
+                    if is_leaf { "leaf" } else { "branch" },
+                    meta.depth
+                ),
+            ));
+        }
+        if lower < PAGE_HEADER_BYTES
+            || lower > upper
+            || upper > ps
+            || !(lower - PAGE_HEADER_BYTES).is_multiple_of(2)
+        {
+            return Err(bad(pgno, format!("free-space bounds {lower}..{upper}")));
+        }
+        let n_keys = (lower - PAGE_HEADER_BYTES) / 2;
+        if n_keys == 0 {
+            return Err(bad(pgno, "no keys".into()));
+        }
+        for k in 0..n_keys {
+            let off = usize::from(read_u16(&page, PAGE_HEADER_BYTES + 2 * k).unwrap_or(0));
+            if off < upper || off + NODE_HEADER_BYTES > ps {
+                return Err(bad(pgno, format!("node {k} at offset {off}")));
+            }
+            let lo = u64::from(read_u16(&page, off).unwrap_or(0));
+            let hi = u64::from(read_u16(&page, off + 2).unwrap_or(0));
+            let node_flags = read_u16(&page, off + 4).unwrap_or(0);
+            let key_len = usize::from(read_u16(&page, off + 6).unwrap_or(0));
+            let data_at = off + NODE_HEADER_BYTES + key_len;
+            if data_at > ps {
+                return Err(bad(
+                    pgno,
+                    format!("node {k}: key of {key_len} bytes runs off the page"),
+                ));
+            }
+            if !is_leaf {
+                let child = lo | (hi << 16) | (u64::from(node_flags) << 32);
+                stack.push((child, level + 1));
+                continue;
+            }
+            leaf_entries += 1;
+            let data_len = lo | (hi << 16);
+            if node_flags & F_BIGDATA == 0 {
+                if node_flags != 0 {
+                    return Err(bad(pgno, format!("node {k}: flags {node_flags:#x}")));
+                }
+                if data_at as u64 + data_len > ps as u64 {
+                    return Err(bad(
+                        pgno,
+                        format!("node {k}: value of {data_len} bytes runs off the page"),
+                    ));
+                }
+                continue;
+            }
+            if node_flags != F_BIGDATA {
+                return Err(bad(pgno, format!("node {k}: flags {node_flags:#x}")));
+            }
+            let overflow = read_u64(&page, data_at)
+                .filter(|_| data_at + 8 <= ps)
+                .ok_or_else(|| {
+                    bad(
+                        pgno,
+                        format!("node {k}: overflow page number runs off the page"),
+                    )
+                })?;
+            if !in_file(overflow) {
+                return Err(bad(
+                    pgno,
+                    format!("node {k}: overflow page {overflow} outside the file"),
+                ));
+            }
+            file.read_exact_at(&mut first, overflow * ps as u64)
+                .map_err(|e| SiftError::io(path, "reading", e))?;
+            let pages = u64::from(read_u32(&first, 12).unwrap_or(0));
+            let ok = read_u64(&first, 0) == Some(overflow)
+                && read_u16(&first, 10).map(|f| f & !0x10) == Some(P_OVERFLOW)
+                && pages >= 1
+                && overflow + pages - 1 <= meta.last_page
+                && PAGE_HEADER_BYTES as u64 + data_len <= pages * ps as u64;
+            if !ok {
+                return Err(bad(
+                    overflow,
+                    format!(
+                        "overflow run of {pages} pages does not hold the {data_len}-byte value of page {pgno} node {k}"
+                    ),
+                ));
+            }
+        }
+    }
+    if leaf_entries != meta.entries {
+        return Err(lmdb_err(
+            path,
+            format!(
+                "corrupt tree: {leaf_entries} entries, the meta page says {}",
+                meta.entries
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// An LMDB environment seen as a Zarr store.
@@ -121,6 +332,12 @@ pub struct LmdbStore {
     /// Serialises write transactions: the environment runs with `NO_LOCK` (no lock file, as the
     /// official read-only datasets ship without one), so Sift provides the writer exclusion.
     write_lock: Mutex<()>,
+    /// Values set but not yet written (a created store stages its writes): written in key order
+    /// by [`LmdbStore::flush_staged`], so the file's page layout does not depend on which thread
+    /// finished its chunk first and the same data gives the same bytes.
+    staged: Mutex<std::collections::BTreeMap<String, Bytes>>,
+    /// Whether `set` stages (created stores) or writes at once.
+    stage_writes: bool,
 }
 
 impl std::fmt::Debug for LmdbStore {
@@ -212,6 +429,8 @@ impl LmdbStore {
             env,
             db,
             write_lock: Mutex::new(()),
+            staged: Mutex::new(std::collections::BTreeMap::new()),
+            stage_writes: false,
         })
     }
 
@@ -241,12 +460,35 @@ impl LmdbStore {
             env,
             db,
             write_lock: Mutex::new(()),
+            staged: Mutex::new(std::collections::BTreeMap::new()),
+            stage_writes: true,
         })
+    }
+
+    /// Writes every staged value in key order, in one transaction.
+    pub fn flush_staged(&self) -> Result<()> {
+        let staged = std::mem::take(
+            &mut *self
+                .staged
+                .lock()
+                .map_err(|_| lmdb_err(&self.path, "the staging table is poisoned"))?,
+        );
+        if staged.is_empty() {
+            return Ok(());
+        }
+        self.write(|db, wtxn| {
+            for (k, v) in &staged {
+                db.put(wtxn, k.as_bytes(), v)?;
+            }
+            Ok(())
+        })
+        .map_err(|e| lmdb_err(&self.path, e))
     }
 
     /// Flushes everything to disk, closes the environment and makes the data file readable by
     /// everyone (LMDB creates it owner-only; a dataset is meant to be shared).
     pub fn finish(self) -> Result<()> {
+        self.flush_staged()?;
         self.env.force_sync().map_err(|e| lmdb_err(&self.path, e))?;
         let closing = self.env.prepare_for_closing();
         closing.wait();
@@ -284,6 +526,15 @@ impl LmdbStore {
     }
 
     fn get_bytes(&self, key: &StoreKey) -> Result<Option<Bytes>, StorageError> {
+        if self.stage_writes {
+            let staged = self
+                .staged
+                .lock()
+                .map_err(|_| StorageError::Other("the staging table is poisoned".into()))?;
+            if let Some(v) = staged.get(key.as_str()) {
+                return Ok(Some(v.clone()));
+            }
+        }
         let rtxn = self
             .env
             .read_txn()
@@ -352,6 +603,13 @@ impl ReadableStorageTraits for LmdbStore {
 
 impl WritableStorageTraits for LmdbStore {
     fn set(&self, key: &StoreKey, value: Bytes) -> Result<(), StorageError> {
+        if self.stage_writes {
+            self.staged
+                .lock()
+                .map_err(|_| StorageError::Other("the staging table is poisoned".into()))?
+                .insert(key.as_str().to_string(), value);
+            return Ok(());
+        }
         self.set_bytes(key.as_str(), &value)
     }
 

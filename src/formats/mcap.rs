@@ -6,6 +6,7 @@
 //! ([`super::read_with`]) like any other format, so episode ranges, layout detection, the clip and
 //! the finiteness check behave the same.
 
+use std::collections::HashMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -40,6 +41,105 @@ fn bad(path: &Path, message: impl Into<String>) -> SiftError {
     }
 }
 
+/// Largest believable ratio of a chunk's uncompressed to compressed size (zstd and lz4 reach a
+/// few hundred only on long runs of one byte).
+const MAX_CHUNK_RATIO: u64 = 1024;
+
+/// Calls `on_message(topic, channel metadata, data)` for every message of the file, in file
+/// order.
+///
+/// Chunks are decompressed here rather than by the mcap crate's `MessageStream`: its chunk
+/// reader sizes its buffers from lengths inside the chunk without a bound, so one flipped bit
+/// is an abort (found by `sift bench corrupt`). Here a chunk's claimed size is bounded by its
+/// compressed size and by Sift's allocation limit, its CRC is checked (the writer stores it),
+/// and its records are parsed with the crate's bounded linear reader over the decompressed bytes.
+fn for_each_message(
+    path: &Path,
+    bytes: &[u8],
+    mut on_message: impl FnMut(&str, &std::collections::BTreeMap<String, String>, &[u8]) -> Result<()>,
+) -> Result<()> {
+    use mcap::records::Record;
+    let mut channels: HashMap<u16, (String, std::collections::BTreeMap<String, String>)> =
+        HashMap::new();
+    let mut handle = |record: Record<'_>, k: usize| -> Result<()> {
+        match record {
+            Record::Channel(c) => {
+                channels.insert(c.id, (c.topic, c.metadata));
+            }
+            Record::Message { header, data } => {
+                let (topic, meta) = channels.get(&header.channel_id).ok_or_else(|| {
+                    bad(
+                        path,
+                        format!(
+                            "record {k}: message on unknown channel {}",
+                            header.channel_id
+                        ),
+                    )
+                })?;
+                on_message(topic, meta, &data)?;
+            }
+            _ => {}
+        }
+        Ok(())
+    };
+    let records = mcap::read::LinearReader::new(bytes)
+        .map_err(|e| bad(path, format!("not a readable MCAP file: {e}")))?;
+    for (k, record) in records.enumerate() {
+        let record = record.map_err(|e| bad(path, format!("record {k}: {e}")))?;
+        let Record::Chunk { header, data } = record else {
+            handle(record, k)?;
+            continue;
+        };
+        let limit = header
+            .compressed_size
+            .saturating_mul(MAX_CHUNK_RATIO)
+            .max(1 << 20);
+        if header.uncompressed_size > limit {
+            return Err(bad(
+                path,
+                format!(
+                    "record {k}: a chunk of {} compressed bytes claims {} uncompressed",
+                    header.compressed_size, header.uncompressed_size
+                ),
+            ));
+        }
+        let size = usize::try_from(header.uncompressed_size).unwrap_or(usize::MAX);
+        super::check_alloc(path, "mcap chunk", size, 1)?;
+        let content: Vec<u8> = match header.compression.as_str() {
+            "" => data.into_owned(),
+            "zstd" => zstd::bulk::decompress(&data, size)
+                .map_err(|e| bad(path, format!("record {k}: zstd chunk: {e}")))?,
+            other => {
+                return Err(bad(
+                    path,
+                    format!("record {k}: unsupported chunk compression '{other}'"),
+                ));
+            }
+        };
+        if content.len() != size {
+            return Err(bad(
+                path,
+                format!(
+                    "record {k}: chunk holds {} bytes, its header says {size}",
+                    content.len()
+                ),
+            ));
+        }
+        if header.uncompressed_crc != 0 && crc32fast::hash(&content) != header.uncompressed_crc {
+            return Err(bad(
+                path,
+                format!("record {k}: chunk CRC mismatch (the chunk is corrupt)"),
+            ));
+        }
+        for (j, inner) in mcap::read::LinearReader::sans_magic(&content).enumerate() {
+            let inner =
+                inner.map_err(|e| bad(path, format!("record {k}, inner record {j}: {e}")))?;
+            handle(inner, k)?;
+        }
+    }
+    Ok(())
+}
+
 impl McapReader {
     /// Reads and decodes every transition of the file.
     pub fn open(path: &Path) -> Result<Self> {
@@ -49,8 +149,6 @@ impl McapReader {
 
     /// Decodes the transitions of an MCAP file's bytes.
     pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self> {
-        let stream = mcap::MessageStream::new(bytes)
-            .map_err(|e| bad(path, format!("not a readable MCAP file: {e}")))?;
         let mut reader = McapReader {
             path: path.to_path_buf(),
             obs_dim: 0,
@@ -64,14 +162,12 @@ impl McapReader {
         let mut t = Transition::default();
         let mut last: Option<(u32, u32)> = None;
         let mut seen_channel = false;
-        for (k, message) in stream.enumerate() {
-            let message = message.map_err(|e| bad(path, format!("message {k}: {e}")))?;
-            if message.channel.topic != TRANSITIONS_TOPIC {
-                continue;
+        for_each_message(path, bytes, |topic, meta, data| {
+            if topic != TRANSITIONS_TOPIC {
+                return Ok(());
             }
             if !seen_channel {
                 seen_channel = true;
-                let meta = &message.channel.metadata;
                 reader.obs_dim = meta
                     .get("obs_dim")
                     .and_then(|v| v.parse().ok())
@@ -84,7 +180,7 @@ impl McapReader {
                 }
             }
             t.clear();
-            t.merge(&*message.data)
+            t.merge(data)
                 .map_err(|e| bad(path, format!("transition {}: {e}", reader.rewards.len())))?;
             let row = reader.rewards.len();
             if t.observation.len() != reader.obs_dim || t.action.len() != ACTION_DIM {
@@ -126,7 +222,8 @@ impl McapReader {
             reader.actions.extend_from_slice(&t.action);
             reader.rewards.push(t.reward);
             reader.timeouts.push(t.timeout);
-        }
+            Ok(())
+        })?;
         if !seen_channel {
             return Err(SiftError::MissingArray {
                 path: path.to_path_buf(),

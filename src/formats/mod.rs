@@ -12,6 +12,7 @@ pub mod atomic;
 pub mod hdf5;
 pub mod lmdb;
 pub mod mcap;
+pub mod policy;
 pub mod result;
 pub mod zarr;
 
@@ -523,7 +524,9 @@ pub fn write_v1(
     let map_size = raw_bytes + raw_bytes / 4 + (64 << 20);
     atomic::write_dir(target, overwrite, |tmp| {
         let store = Arc::new(lmdb::LmdbStore::create(tmp, map_size)?);
-        write_arrays(source, target, store.clone(), options, progress)?;
+        let flush = store.clone();
+        let hook: zarr::WindowHook = Box::new(move || flush.flush_staged());
+        write_arrays(source, target, store.clone(), options, progress, Some(hook))?;
         let store = Arc::try_unwrap(store).map_err(|_| SiftError::Write {
             path: target.to_path_buf(),
             message: "the LMDB store is still in use".into(),
@@ -545,7 +548,7 @@ pub fn write_zarr_dir(
             path: target.to_path_buf(),
             message: e.to_string(),
         })?;
-        write_arrays(source, target, Arc::new(store), options, progress)
+        write_arrays(source, target, Arc::new(store), options, progress, None)
     })
 }
 
@@ -556,6 +559,7 @@ fn write_arrays<S>(
     store: Arc<S>,
     options: &WriteOptions,
     progress: ProgressFn<'_>,
+    window_hook: Option<zarr::WindowHook>,
 ) -> Result<()>
 where
     S: ?Sized
@@ -573,7 +577,10 @@ where
         let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         progress(k, total_chunks)
     };
-    let writer = zarr::ZarrWriter::new(target, store, options.clone());
+    let mut writer = zarr::ZarrWriter::new(target, store, options.clone());
+    if let Some(hook) = window_hook {
+        writer = writer.with_window_hook(hook);
+    }
     writer.write_group()?;
     if let Some(p) = source.provenance() {
         let attrs = serde_json::json!({ PROVENANCE_ATTRIBUTE: provenance_json(&p) });

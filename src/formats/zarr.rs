@@ -307,7 +307,16 @@ pub struct ZarrWriter<S: ?Sized> {
     path: PathBuf,
     storage: Arc<S>,
     options: WriteOptions,
+    /// Runs after each window of chunks (an LMDB store writes its staged chunks in order there).
+    window_hook: Option<WindowHook>,
 }
+
+/// What [`ZarrWriter`] calls after each window of encoded chunks.
+pub type WindowHook = Box<dyn Fn() -> Result<()> + Send + Sync>;
+
+/// Chunks encoded in parallel per window, per worker thread: enough to keep every core busy to
+/// the window's end, few enough that a window's compressed chunks are a few MiB.
+const WINDOW_CHUNKS_PER_THREAD: usize = 8;
 
 /// An array being written: its zarrs handle and geometry.
 pub struct ArrayOut<S: ?Sized> {
@@ -361,7 +370,14 @@ impl<S: ?Sized + ReadableStorageTraits + WritableStorageTraits + 'static> ZarrWr
             path: path.to_path_buf(),
             storage,
             options,
+            window_hook: None,
         }
+    }
+
+    /// Calls `hook` after each window of chunks and after the last.
+    pub fn with_window_hook(mut self, hook: WindowHook) -> Self {
+        self.window_hook = Some(hook);
+        self
     }
 
     fn err(&self, message: impl std::fmt::Display) -> SiftError {
@@ -455,25 +471,35 @@ impl<S: ?Sized + ReadableStorageTraits + WritableStorageTraits + 'static> ZarrWr
         let options = zarrs::array::CodecOptions::default().with_store_empty_chunks(true);
         let cols = out.width.max(1);
         let chunk_len = out.chunk_rows * cols;
-        (0..out.n_chunks()).into_par_iter().try_for_each_init(
-            || Vec::<T>::with_capacity(chunk_len),
-            |buf, chunk| -> Result<()> {
-                let start = chunk * out.chunk_rows;
-                let rows = (start + out.chunk_rows).min(out.n_rows) - start;
-                buf.clear();
-                buf.resize(chunk_len, T::default());
-                fill(start, &mut buf[..rows * cols]);
-                let indices: Vec<u64> = if out.width == 0 {
-                    vec![chunk as u64]
-                } else {
-                    vec![chunk as u64, 0]
-                };
-                out.array
-                    .store_chunk_opt(&indices, buf.as_slice(), &options)
-                    .map_err(|e| self.err(format!("{}: chunk {chunk}: {e}", out.name)))?;
-                on_chunk()
-            },
-        )
+        let window = WINDOW_CHUNKS_PER_THREAD * rayon::current_num_threads().max(1);
+        let n_chunks = out.n_chunks();
+        for first in (0..n_chunks.max(1)).step_by(window) {
+            (first..(first + window).min(n_chunks))
+                .into_par_iter()
+                .try_for_each_init(
+                    || Vec::<T>::with_capacity(chunk_len),
+                    |buf, chunk| -> Result<()> {
+                        let start = chunk * out.chunk_rows;
+                        let rows = (start + out.chunk_rows).min(out.n_rows) - start;
+                        buf.clear();
+                        buf.resize(chunk_len, T::default());
+                        fill(start, &mut buf[..rows * cols]);
+                        let indices: Vec<u64> = if out.width == 0 {
+                            vec![chunk as u64]
+                        } else {
+                            vec![chunk as u64, 0]
+                        };
+                        out.array
+                            .store_chunk_opt(&indices, buf.as_slice(), &options)
+                            .map_err(|e| self.err(format!("{}: chunk {chunk}: {e}", out.name)))?;
+                        on_chunk()
+                    },
+                )?;
+            if let Some(hook) = &self.window_hook {
+                hook()?;
+            }
+        }
+        Ok(())
     }
 
     /// The options in use.

@@ -336,6 +336,72 @@ impl Mlp {
         out
     }
 
+    /// The same function as this network in [`Mode::Eval`], with every BatchNorm that directly
+    /// follows a Linear folded into that Linear: `W' = diag(s) W`, `b' = s (b - mean) + beta`,
+    /// `s = gamma / sqrt(running_var + eps)`. Deployed policies carry no BatchNorm, so any runtime
+    /// (NumPy, a robot's C++) needs only matrix products and the activations.
+    pub fn fold_batchnorm(&self) -> Mlp {
+        let mut spec_layers = Vec::new();
+        let mut layers = Vec::new();
+        let mut i = 0;
+        while i < self.layers.len() {
+            match (&self.layers[i], self.layers.get(i + 1)) {
+                (
+                    Layer::Linear {
+                        in_dim,
+                        out_dim,
+                        weight,
+                        bias,
+                        ..
+                    },
+                    Some(Layer::BatchNorm {
+                        gamma,
+                        beta,
+                        running_mean,
+                        running_var,
+                        ..
+                    }),
+                ) => {
+                    let (in_dim, out_dim) = (*in_dim, *out_dim);
+                    let mut w = weight.clone();
+                    let mut b = bias.clone();
+                    for (o, (row, b_o)) in w.chunks_exact_mut(in_dim).zip(&mut b).enumerate() {
+                        // f64 so that the folded weights round once.
+                        let s = f64::from(gamma[o])
+                            / (f64::from(running_var[o]) + f64::from(BN_EPS)).sqrt();
+                        for v in row.iter_mut() {
+                            *v = (f64::from(*v) * s) as f32;
+                        }
+                        *b_o = ((f64::from(*b_o) - f64::from(running_mean[o])) * s
+                            + f64::from(beta[o])) as f32;
+                    }
+                    spec_layers.push(LayerSpec::Linear { in_dim, out_dim });
+                    layers.push(Layer::Linear {
+                        in_dim,
+                        out_dim,
+                        weight: w,
+                        bias: b,
+                        grad_weight: vec![0.0; in_dim * out_dim],
+                        grad_bias: vec![0.0; out_dim],
+                    });
+                    i += 2;
+                }
+                (layer, _) => {
+                    spec_layers.push(self.spec.layers[i].clone());
+                    layers.push(layer.clone());
+                    i += 1;
+                }
+            }
+        }
+        let spec = MlpSpec {
+            layers: spec_layers,
+        };
+        let mut net = Mlp::new(&spec, 0);
+        net.layers = layers;
+        net.input_grad = self.input_grad;
+        net
+    }
+
     /// Every tensor of the network by name (parameters and running statistics), for saving.
     pub fn named_tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
         let mut out = Vec::new();

@@ -285,3 +285,41 @@ fn denormals_are_flushed_once_asked() {
     let on_worker = rayon::broadcast(|_| std::hint::black_box(f32::MIN_POSITIVE) * half);
     assert!(on_worker.iter().all(|&v| v == 0.0));
 }
+
+#[test]
+fn folding_batchnorm_keeps_the_eval_function() {
+    let spec = MlpSpec::mlp(7, &[16, 8], 3, Some(0.397));
+    let mut net = Mlp::new(&spec, 3);
+    let mut adam = Adam::new(AdamConfig::new(1e-2, 0.0), &mut net);
+    // Train a little so that gamma, beta and the running statistics are not the identity.
+    let x = data(64 * 7, 4);
+    let t: Vec<f32> = data(64 * 3, 5).iter().map(|v| v * 0.3).collect();
+    let mut g = vec![0.0; 64 * 3];
+    for _ in 0..20 {
+        let out = net.forward(&x, 64, Mode::Train).to_vec();
+        mse(&out, &t, &mut g);
+        net.backward(&g);
+        adam.step(&mut net);
+    }
+    let mut folded = net.fold_batchnorm();
+    assert!(
+        !folded
+            .spec()
+            .layers
+            .iter()
+            .any(|l| matches!(l, LayerSpec::BatchNorm { .. }))
+    );
+    assert_eq!(folded.spec().layers.len(), spec.layers.len() - 2);
+    let probe = data(5 * 7, 6);
+    let a = net.forward(&probe, 5, Mode::Eval).to_vec();
+    let b = folded.forward(&probe, 5, Mode::Eval).to_vec();
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "folded differs by {worst}");
+    // And the folded net survives a save/load.
+    let mut back = from_safetensors(&to_safetensors(&folded).unwrap()).unwrap();
+    assert_eq!(back.forward(&probe, 5, Mode::Eval), &b[..]);
+}

@@ -1,0 +1,290 @@
+//! `sift train-bc`: behavioural cloning on a selection (or a baseline selection) of a dataset,
+//! writing a policy directory that `sift act` runs.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Result, bail};
+use clap::{Args, ValueEnum};
+
+use sift::bc::{self, BcConfig, BcProgress, PhaseConfig, PhaseLength};
+use sift::dataset::stats::episode_stats;
+use sift::formats::{self, Overwrite};
+
+use super::DatasetArgs;
+
+/// Which episodes to clone when no result is given.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SelectArg {
+    /// Every episode (plain BC).
+    All,
+    /// The top 10 % of episodes by return.
+    Top10,
+    /// The top 50 % of episodes by return.
+    Top50,
+    /// The episodes the labels call expert (an oracle, for comparisons; needs labels).
+    Expert,
+}
+
+/// Arguments of `sift train-bc`.
+#[derive(Debug, Args)]
+pub struct TrainBcArgs {
+    #[command(flatten)]
+    data: DatasetArgs,
+    /// A filter result or minimal selection: clone its selected episodes.
+    #[arg(long, conflicts_with = "select")]
+    result: Option<PathBuf>,
+    /// Without --result: which episodes to clone.
+    #[arg(long, value_enum, default_value = "all")]
+    select: SelectArg,
+    /// Labels (for --select expert and the report; the sidecar is used if present).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Pretrain on the episodes and their -120 / -240 degree copies, then fine-tune on raw.
+    /// Without it one phase trains on raw episodes.
+    #[arg(long)]
+    augment: bool,
+    /// The policy directory to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace the policy directory if it exists (atomically).
+    #[arg(long)]
+    force: bool,
+    /// Seed of initialisation, split and sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Optimiser steps of the first phase (augmented, or the only raw phase) [paper: 500000].
+    #[arg(long, conflicts_with = "epochs")]
+    steps: Option<usize>,
+    /// Optimiser steps of the fine-tuning phase [paper: 200000].
+    #[arg(long, conflicts_with = "epochs")]
+    finetune_steps: Option<usize>,
+    /// Length of every phase in passes over its training samples, instead of steps.
+    #[arg(long)]
+    epochs: Option<f64>,
+    /// Learning rate of the first phase.
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f32,
+    /// Learning rate of the fine-tuning phase (fresh Adam).
+    #[arg(long, default_value_t = 2e-4)]
+    finetune_lr: f32,
+    /// Mini-batch size.
+    #[arg(long, default_value_t = 1024)]
+    batch: usize,
+    /// Hidden widths, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "512,512,256,128")]
+    hidden: Vec<usize>,
+    /// Fraction of the episodes held out for the validation loss.
+    #[arg(long, default_value_t = 0.1)]
+    val_fraction: f64,
+    /// Steps between validation points.
+    #[arg(long, default_value_t = 500)]
+    eval_every: usize,
+    /// Steps between checkpoints, written to `<out>.checkpoint/` (0: only at the end of
+    /// pretraining); removed once the policy is written.
+    #[arg(long, default_value_t = 0)]
+    checkpoint_every: usize,
+}
+
+/// The checkpoint directory of a policy target.
+fn checkpoint_path(out: &Path) -> PathBuf {
+    let mut name = out.file_name().unwrap_or_default().to_os_string();
+    name.push(".checkpoint");
+    out.with_file_name(name)
+}
+
+/// Runs `sift train-bc`.
+pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
+    if !args.force && std::fs::symlink_metadata(&args.out).is_ok() {
+        return Err(sift::SiftError::Exists {
+            path: args.out.clone(),
+        }
+        .into());
+    }
+    let ds = args.data.load()?;
+    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
+    let expert: Option<Vec<bool>> = match &labels {
+        Some(l) => Some(l.for_dataset(&ds)?.iter().map(|r| r.is_expert).collect()),
+        None => None,
+    };
+    let returns: Vec<f64> = episode_stats(&ds).iter().map(|s| s.return_).collect();
+    let (mode, episodes): (String, Vec<usize>) = match (&args.result, args.select) {
+        (Some(r), _) => {
+            let loaded = formats::result::read_result(r, &ds)?;
+            for w in &loaded.warnings {
+                eprintln!("warning: {w}");
+            }
+            (
+                format!("result {}", r.display()),
+                (0..ds.n_episodes())
+                    .filter(|&i| loaded.selected[i])
+                    .collect(),
+            )
+        }
+        (None, SelectArg::All) => ("all".into(), (0..ds.n_episodes()).collect()),
+        (None, SelectArg::Top10) => ("top10".into(), sift::filter::top_fraction(&returns, 0.1)),
+        (None, SelectArg::Top50) => ("top50".into(), sift::filter::top_fraction(&returns, 0.5)),
+        (None, SelectArg::Expert) => match &expert {
+            Some(e) => (
+                "expert (labels)".into(),
+                (0..ds.n_episodes()).filter(|&i| e[i]).collect(),
+            ),
+            None => bail!("--select expert needs labels (--labels or a sidecar)"),
+        },
+    };
+    if episodes.is_empty() {
+        bail!("the selection ({mode}) has no episodes");
+    }
+    let length = |steps: Option<usize>, default: usize| match args.epochs {
+        Some(e) => PhaseLength::Epochs(e),
+        None => PhaseLength::Steps(steps.unwrap_or(default)),
+    };
+    let config = BcConfig {
+        hidden: args.hidden.clone(),
+        batch: args.batch,
+        augment: args.augment,
+        pretrain: PhaseConfig {
+            length: length(args.steps, 500_000),
+            lr: args.lr,
+        },
+        finetune: PhaseConfig {
+            length: length(args.finetune_steps, 200_000),
+            lr: args.finetune_lr,
+        },
+        val_fraction: args.val_fraction,
+        eval_every: args.eval_every,
+        checkpoint_every: args.checkpoint_every,
+        seed: args.seed,
+        ..BcConfig::default()
+    };
+    let first = ds.origin().first_episode;
+    let file_indices = |v: &[usize]| v.iter().map(|e| e + first).collect::<Vec<_>>();
+    let n_transitions: usize = episodes.iter().map(|&e| ds.episodes()[e].len).sum();
+    let n_expert = expert
+        .as_ref()
+        .map(|x| episodes.iter().filter(|&&e| x[e]).count());
+    let provenance = serde_json::json!({
+        "sift_version": env!("CARGO_PKG_VERSION"),
+        "dataset": ds.origin().path.display().to_string(),
+        "selection": mode,
+        "episodes": file_indices(&episodes),
+        "n_transitions": n_transitions,
+        "augment": args.augment,
+        "seed": args.seed,
+    });
+    eprintln!(
+        "training BC on {} episodes ({} transitions{}) of {}, selection {mode}{}",
+        episodes.len(),
+        n_transitions,
+        if args.augment {
+            ", x3 in pretraining"
+        } else {
+            ""
+        },
+        ds.origin().path.display(),
+        n_expert.map_or(String::new(), |n| format!(
+            ", {n} of them expert by the labels"
+        )),
+    );
+    let checkpoint = checkpoint_path(&args.out);
+    let started = std::time::Instant::now();
+    let bar = super::bench::progress_bar("bc");
+    let cancel = AtomicBool::new(false);
+    let mut checkpoint_error = None;
+    let outcome = bc::train(
+        &ds,
+        &episodes,
+        &config,
+        provenance,
+        &cancel,
+        &mut |p| match p {
+            BcProgress::Phase {
+                phase,
+                steps,
+                samples,
+            } => {
+                super::bench::bar_line(
+                    &bar,
+                    format!(
+                        "phase {}: {steps} steps over {samples} samples",
+                        phase.name()
+                    ),
+                );
+                bar.set_length(steps as u64);
+                bar.set_position(0);
+            }
+            BcProgress::Step { step, loss, .. } => {
+                bar.set_position(step as u64);
+                if step % 50 == 0 {
+                    bar.set_message(format!("loss {loss:.5}"));
+                }
+            }
+            BcProgress::Curve(point) => super::bench::bar_line(
+                &bar,
+                format!(
+                    "  {} step {:>7}: train {:.5}{}",
+                    point.phase.name(),
+                    point.step,
+                    point.train_loss,
+                    point
+                        .val_loss
+                        .map_or(String::new(), |v| format!("  val {v:.5}"))
+                ),
+            ),
+            BcProgress::Checkpoint { policy, .. } => {
+                if let Err(e) = formats::policy::write_policy(
+                    &checkpoint,
+                    policy,
+                    None,
+                    None,
+                    Overwrite::Replace,
+                ) {
+                    checkpoint_error.get_or_insert(e);
+                }
+            }
+        },
+    )?;
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    let steps = outcome.curve.last().map_or(0, |p| p.step);
+    eprintln!(
+        "{steps} steps in {seconds:.1} s: {:.1} steps/s, {:.0} samples/s (batch {})",
+        steps as f64 / seconds.max(1e-9),
+        (steps * config.batch) as f64 / seconds.max(1e-9),
+        config.batch
+    );
+    if let Some(e) = checkpoint_error {
+        eprintln!("warning: a checkpoint could not be written: {e}");
+    }
+    let training = serde_json::json!({
+        "config": config,
+        "split": {
+            "train": file_indices(&outcome.split.train),
+            "val": file_indices(&outcome.split.val),
+        },
+        "constant_dims": outcome.constant_dims,
+        "curve": outcome.curve,
+    });
+    formats::policy::write_policy(
+        &args.out,
+        &outcome.policy,
+        outcome.pretrained.as_ref(),
+        Some(&training),
+        super::overwrite(args.force),
+    )?;
+    if checkpoint.exists() {
+        std::fs::remove_dir_all(&checkpoint).ok();
+    }
+    let last = outcome.curve.last();
+    outln!(
+        "wrote {}: final train MSE {:.5}{}; {} training / {} validation episodes",
+        args.out.display(),
+        last.map_or(f64::NAN, |p| p.train_loss),
+        last.and_then(|p| p.val_loss)
+            .map_or(String::new(), |v| format!(", validation MSE {v:.5}")),
+        outcome.split.train.len(),
+        outcome.split.val.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
