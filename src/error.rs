@@ -162,6 +162,20 @@ pub enum SiftError {
         /// What is wrong with it.
         message: String,
     },
+    /// Loading the dataset would need more memory than the machine has available.
+    #[error(
+        "{path}: loading {transitions} transitions needs {needed_bytes} bytes of memory, {available_bytes} are available; load a part with --episodes START..END"
+    )]
+    OutOfMemory {
+        /// The dataset.
+        path: PathBuf,
+        /// Transitions asked for.
+        transitions: usize,
+        /// Bytes the arrays need.
+        needed_bytes: u64,
+        /// Bytes available (MemAvailable, the cgroup limit, or SIFT_MEMORY_AVAILABLE_BYTES).
+        available_bytes: u64,
+    },
     /// The target of a write exists and replacing it was not asked for.
     #[error("{path}: already exists (pass --force to replace it)")]
     Exists {
@@ -205,6 +219,7 @@ impl SiftError {
             SiftError::ResultFile { .. } => "ResultFile",
             SiftError::PolicyFile { .. } => "PolicyFile",
             SiftError::Exists { .. } => "Exists",
+            SiftError::OutOfMemory { .. } => "OutOfMemory",
             SiftError::Write { .. } => "Write",
             SiftError::InvalidArgument(_) => "InvalidArgument",
             SiftError::Cancelled => "Cancelled",

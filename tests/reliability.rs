@@ -264,3 +264,33 @@ fn exports_and_filter_results_are_byte_identical_whatever_the_thread_count() {
     assert!(a.iter().any(|f| f.0 == "x3.zarr/data.mdb"));
     assert!(a.iter().any(|f| f.0 == "filter.steps.safetensors"));
 }
+
+#[test]
+fn a_dataset_larger_than_the_memory_available_is_refused_before_allocating() {
+    let sample = common::sample();
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_sift"))
+        .env("SIFT_MEMORY_AVAILABLE_BYTES", "5000000")
+        .args(["inspect", sample.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success());
+    assert!(
+        stderr.contains(
+            "loading 30000 transitions needs 12870000 bytes of memory, 5000000 are available"
+        ),
+        "{stderr}"
+    );
+    assert!(stderr.contains("--episodes"), "{stderr}");
+    // A part that fits loads.
+    let part = std::process::Command::new(env!("CARGO_BIN_EXE_sift"))
+        .env("SIFT_MEMORY_AVAILABLE_BYTES", "5000000")
+        .args(["inspect", sample.to_str().unwrap(), "--episodes", "0..10"])
+        .output()
+        .unwrap();
+    assert!(
+        part.status.success(),
+        "{}",
+        String::from_utf8_lossy(&part.stderr)
+    );
+}

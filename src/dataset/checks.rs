@@ -10,8 +10,13 @@ use super::layout::{ACTION_DIM, FieldName, Layout, LayoutKind, Task};
 use super::{Dataset, Episode};
 use crate::trifinger::{CUBE_HALF_SIDE_M, keypoints, kinematics, reward};
 
-/// Tolerance for values that are copies of each other in the file (exact in practice).
-const COPY_TOL: f32 = 1e-6;
+/// Tolerance for values that are copies of each other in the file: none. Every official and
+/// simulated file holds them as exact copies of one f32, so a difference of one ulp is
+/// corruption (the corruption campaign found bit flips of 1e-7 that a 1e-6 tolerance let through).
+const COPY_TOL: f32 = 0.0;
+/// Tolerance of the achieved-goal match when telling the layouts apart (detection should not
+/// fail on a file whose copies are merely close).
+const LAYOUT_TOL: f32 = 1e-6;
 /// Tolerance for derived values (a mean of keypoints, a recomputed reward).
 const DERIVED_TOL: f32 = 1e-4;
 /// Relative tolerance of a recomputed reward (about 10 x the largest difference measured). Rewards
@@ -122,13 +127,13 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// Whether the achieved goal is a copy of the object position (push) or keypoints (lift).
-fn achieved_goal_matches(layout: &Layout, row: &[f32]) -> bool {
+fn achieved_goal_matches(layout: &Layout, row: &[f32], tol: f32) -> bool {
     let ag = &row[layout.range(FieldName::AchievedGoal)];
     let object = match layout.task {
         Task::Push => &row[layout.range(FieldName::ObjectPosition)],
         Task::Lift => &row[layout.range(FieldName::ObjectKeypoints)],
     };
-    max_abs_diff(ag, object) <= COPY_TOL
+    max_abs_diff(ag, object) <= tol
 }
 
 /// Fraction of sampled rows of row-major `obs` that pass the layout-distinguishing check.
@@ -145,7 +150,7 @@ pub fn layout_score(layout: &Layout, obs: &[f32]) -> f64 {
     let rows: Vec<usize> = (0..n).step_by(step).collect();
     let hits = rows
         .iter()
-        .filter(|&&r| achieved_goal_matches(layout, &obs[r * d..(r + 1) * d]))
+        .filter(|&&r| achieved_goal_matches(layout, &obs[r * d..(r + 1) * d], LAYOUT_TOL))
         .count();
     hits as f64 / rows.len() as f64
 }
@@ -211,7 +216,9 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
         "achieved_goal",
         "achieved_goal equals the object position (push) or keypoints (lift)",
         Severity::Error,
-        count_rows(eps, |r, _, _| !achieved_goal_matches(layout, row(r))),
+        count_rows(eps, |r, _, _| {
+            !achieved_goal_matches(layout, row(r), COPY_TOL)
+        }),
     );
 
     let dg = layout.range(FieldName::DesiredGoal);

@@ -331,7 +331,9 @@ pub struct LmdbStore {
     db: Database<RawBytes, RawBytes>,
     /// Serialises write transactions: the environment runs with `NO_LOCK` (no lock file, as the
     /// official read-only datasets ship without one), so Sift provides the writer exclusion.
-    write_lock: Mutex<()>,
+    write_lock: Arc<Mutex<()>>,
+    /// The thread writing the previous window of staged values (one at a time, in order).
+    flusher: Mutex<Option<std::thread::JoinHandle<Result<()>>>>,
     /// Values set but not yet written (a created store stages its writes): written in key order
     /// by [`LmdbStore::flush_staged`], so the file's page layout does not depend on which thread
     /// finished its chunk first and the same data gives the same bytes.
@@ -428,7 +430,8 @@ impl LmdbStore {
             path: dir.to_path_buf(),
             env,
             db,
-            write_lock: Mutex::new(()),
+            write_lock: Arc::new(Mutex::new(())),
+            flusher: Mutex::new(None),
             staged: Mutex::new(std::collections::BTreeMap::new()),
             stage_writes: false,
         })
@@ -459,13 +462,17 @@ impl LmdbStore {
             path: dir.to_path_buf(),
             env,
             db,
-            write_lock: Mutex::new(()),
+            write_lock: Arc::new(Mutex::new(())),
+            flusher: Mutex::new(None),
             staged: Mutex::new(std::collections::BTreeMap::new()),
             stage_writes: true,
         })
     }
 
-    /// Writes every staged value in key order, in one transaction.
+    /// Hands every staged value to a writer thread that writes them in key order, in one
+    /// transaction, after the previous window's (so encoding the next window overlaps the
+    /// write). An error of the previous window's write is returned here, of the last by
+    /// [`LmdbStore::finish`].
     pub fn flush_staged(&self) -> Result<()> {
         let staged = std::mem::take(
             &mut *self
@@ -473,22 +480,57 @@ impl LmdbStore {
                 .lock()
                 .map_err(|_| lmdb_err(&self.path, "the staging table is poisoned"))?,
         );
+        self.join_flusher()?;
         if staged.is_empty() {
             return Ok(());
         }
-        self.write(|db, wtxn| {
-            for (k, v) in &staged {
-                db.put(wtxn, k.as_bytes(), v)?;
-            }
-            Ok(())
-        })
-        .map_err(|e| lmdb_err(&self.path, e))
+        let (env, db, lock, path) = (
+            self.env.clone(),
+            self.db,
+            self.write_lock.clone(),
+            self.path.clone(),
+        );
+        let handle = std::thread::Builder::new()
+            .name("sift-lmdb-writer".into())
+            .spawn(move || -> Result<()> {
+                let _guard = lock
+                    .lock()
+                    .map_err(|_| lmdb_err(&path, "LMDB writer lock poisoned"))?;
+                let mut wtxn = env.write_txn().map_err(|e| lmdb_err(&path, e))?;
+                for (k, v) in &staged {
+                    db.put(&mut wtxn, k.as_bytes(), v)
+                        .map_err(|e| lmdb_err(&path, format!("{k}: {e}")))?;
+                }
+                wtxn.commit().map_err(|e| lmdb_err(&path, e))
+            })
+            .map_err(|e| SiftError::io(&self.path, "starting the writer thread for", e))?;
+        *self
+            .flusher
+            .lock()
+            .map_err(|_| lmdb_err(&self.path, "the writer table is poisoned"))? = Some(handle);
+        Ok(())
+    }
+
+    /// Waits for the writer thread, if one runs, and returns its result.
+    fn join_flusher(&self) -> Result<()> {
+        let handle = self
+            .flusher
+            .lock()
+            .map_err(|_| lmdb_err(&self.path, "the writer table is poisoned"))?
+            .take();
+        match handle {
+            Some(h) => h
+                .join()
+                .map_err(|_| lmdb_err(&self.path, "the writer thread panicked"))?,
+            None => Ok(()),
+        }
     }
 
     /// Flushes everything to disk, closes the environment and makes the data file readable by
     /// everyone (LMDB creates it owner-only; a dataset is meant to be shared).
     pub fn finish(self) -> Result<()> {
         self.flush_staged()?;
+        self.join_flusher()?;
         self.env.force_sync().map_err(|e| lmdb_err(&self.path, e))?;
         let closing = self.env.prepare_for_closing();
         closing.wait();

@@ -179,6 +179,54 @@ fn provenance_from_attributes(
     ))
 }
 
+/// Bytes of memory this process may still use: the smallest of the kernel's `MemAvailable`,
+/// the room left under a cgroup v2 `memory.max`, and `SIFT_MEMORY_AVAILABLE_BYTES` when set (a
+/// cap for shared machines, and how the tests reach this limit without gigabytes of data).
+/// `None` when none of them can be read.
+pub fn memory_available_bytes() -> Option<u64> {
+    let mut best: Option<u64> = None;
+    let mut take = |v: u64| best = Some(best.map_or(v, |b| b.min(v)));
+    if let Some(v) = std::env::var("SIFT_MEMORY_AVAILABLE_BYTES")
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+    {
+        take(v);
+    }
+    if let Ok(info) = std::fs::read_to_string("/proc/meminfo")
+        && let Some(kib) = info
+            .lines()
+            .find_map(|l| l.strip_prefix("MemAvailable:"))
+            .and_then(|rest| rest.split_whitespace().next())
+            .and_then(|v| v.parse::<u64>().ok())
+    {
+        take(kib.saturating_mul(1024));
+    }
+    let read = |name: &str| {
+        std::fs::read_to_string(Path::new("/sys/fs/cgroup").join(name))
+            .ok()
+            .and_then(|s| s.trim().parse::<u64>().ok())
+    };
+    if let (Some(max), Some(current)) = (read("memory.max"), read("memory.current")) {
+        take(max.saturating_sub(current));
+    }
+    best
+}
+
+/// Refuses a load whose arrays would not fit in the memory available, before allocating: past
+/// that point Linux would either kill the process or swap it to a standstill.
+fn check_memory(path: &Path, n: usize, obs_dim: usize) -> Result<()> {
+    let needed = (n as u64).saturating_mul(((obs_dim + ACTION_DIM + 1) * 4 + 1) as u64);
+    match memory_available_bytes() {
+        Some(available) if needed > available => Err(SiftError::OutOfMemory {
+            path: path.to_path_buf(),
+            transitions: n,
+            needed_bytes: needed,
+            available_bytes: available,
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Fails if `n` elements of `elem_bytes` each exceed [`MAX_ARRAY_BYTES`].
 pub fn check_alloc(path: &Path, array: &str, n: usize, elem_bytes: usize) -> Result<()> {
     let bytes = (n as u64).saturating_mul(elem_bytes as u64);
@@ -361,6 +409,7 @@ pub fn read_with(
         })
         .collect();
 
+    check_memory(path, n, obs_dim)?;
     let mut obs = alloc::<f32>(path, "observations", n.saturating_mul(obs_dim))?;
     // The layout decides the clip bounds, so it is detected first, on a probe of the first rows.
     let probe_rows = n.min(4096);
