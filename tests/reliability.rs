@@ -89,6 +89,20 @@ fn entries(dir: &Path) -> Vec<String> {
     v
 }
 
+/// `sift export SAMPLE --result SAMPLE_RESULT --out OUT EXTRA...` as arguments.
+fn export_args(sample: &Path, result: &Path, out: &Path, extra: &[&'static str]) -> Vec<String> {
+    let mut args: Vec<String> = ["export", "--result"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.insert(1, sample.display().to_string());
+    args.push(result.display().to_string());
+    args.push("--out".into());
+    args.push(out.display().to_string());
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
 fn sample_result() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample.result.json")
 }
@@ -109,17 +123,8 @@ fn a_full_disk_is_a_clear_error_and_leaves_nothing_behind() {
         ("out.mcap", vec![]),
         ("x3.zarr", vec!["--augment"]),
     ] {
-        let out = mnt.join(name);
-        let mut args = vec![
-            "export",
-            sample.to_str().unwrap(),
-            "--result",
-            result.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend(extra);
-        let run = common::sift(&args);
+        let args = export_args(&sample, &result, &mnt.join(name), &extra);
+        let run = common::sift(&args.iter().map(String::as_str).collect::<Vec<_>>());
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(!run.status.success(), "{name}: export into 1 MiB succeeded");
         assert!(
@@ -159,16 +164,8 @@ fn a_read_only_target_is_a_clear_error_and_keeps_what_is_there() {
     let sample = common::sample();
     let result = sample_result();
     for name in ["keep.npz", "new.zarr", "new.mcap"] {
-        let out = mnt.join(name);
-        let run = common::sift(&[
-            "export",
-            sample.to_str().unwrap(),
-            "--result",
-            result.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--force",
-        ]);
+        let args = export_args(&sample, &result, &mnt.join(name), &["--force"]);
+        let run = common::sift(&args.iter().map(String::as_str).collect::<Vec<_>>());
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(!run.status.success(), "{name}");
         assert!(stderr.contains("Read-only file system"), "{name}: {stderr}");
@@ -223,17 +220,11 @@ fn exports_and_filter_results_are_byte_identical_whatever_the_thread_count() {
             ("n.npz", vec![]),
             ("m.mcap", vec![]),
         ] {
-            let out = dir.path().join(name);
-            let mut args = vec![
-                "export",
-                sample.to_str().unwrap(),
-                "--result",
-                result.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ];
-            args.extend(extra);
-            sift_with_threads(threads, &args);
+            let args = export_args(&sample, &result, &dir.path().join(name), &extra);
+            sift_with_threads(
+                threads,
+                &args.iter().map(String::as_str).collect::<Vec<_>>(),
+            );
         }
         let out = dir.path().join("filter.json");
         sift_with_threads(

@@ -81,19 +81,9 @@ fn confusion_line(c: &Confusion, name: &str) -> String {
 
 /// Runs `sift filter`.
 pub fn run(args: &FilterArgs) -> Result<ExitCode> {
-    // Refuse before minutes of training, not after.
-    if !args.output.force && std::fs::symlink_metadata(&args.output.out).is_ok() {
-        return Err(sift::SiftError::Exists {
-            path: args.output.out.clone(),
-        }
-        .into());
-    }
+    super::refuse_existing(&args.output.out, args.output.force)?;
     let ds = args.data.load()?;
-    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
-    let expert: Option<Vec<bool>> = match &labels {
-        Some(l) => Some(l.for_dataset(&ds)?.iter().map(|r| r.is_expert).collect()),
-        None => None,
-    };
+    let expert = super::expert_mask(&args.data.dataset, args.labels.as_deref(), &ds)?;
     let mut config = FilterConfig::for_task(ds.layout().task);
     config.seed = args.seed;
     config.seed_rule = if args.seed_reward_rule {

@@ -163,6 +163,30 @@ pub fn labels_for(
     Ok(Some(formats::read_labels(&path)?))
 }
 
+/// Refuses an existing target before minutes of work, not after (unless `--force`).
+pub fn refuse_existing(out: &Path, force: bool) -> Result<()> {
+    if !force && std::fs::symlink_metadata(out).is_ok() {
+        return Err(sift::SiftError::Exists {
+            path: out.to_path_buf(),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// Which episodes of `ds` the labels call expert, when there are labels (`--labels` or the
+/// sidecar).
+pub fn expert_mask(
+    dataset: &Path,
+    labels: Option<&Path>,
+    ds: &Dataset,
+) -> Result<Option<Vec<bool>>> {
+    Ok(match labels_for(dataset, labels)? {
+        Some(l) => Some(l.for_dataset(ds)?.iter().map(|r| r.is_expert).collect()),
+        None => None,
+    })
+}
+
 /// Where a command writes, shared by every subcommand that writes one target.
 #[derive(Debug, Args)]
 pub struct OutputArgs {

@@ -96,18 +96,9 @@ fn checkpoint_path(out: &Path) -> PathBuf {
 
 /// Runs `sift train-bc`.
 pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
-    if !args.force && std::fs::symlink_metadata(&args.out).is_ok() {
-        return Err(sift::SiftError::Exists {
-            path: args.out.clone(),
-        }
-        .into());
-    }
+    super::refuse_existing(&args.out, args.force)?;
     let ds = args.data.load()?;
-    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
-    let expert: Option<Vec<bool>> = match &labels {
-        Some(l) => Some(l.for_dataset(&ds)?.iter().map(|r| r.is_expert).collect()),
-        None => None,
-    };
+    let expert = super::expert_mask(&args.data.dataset, args.labels.as_deref(), &ds)?;
     let returns: Vec<f64> = episode_stats(&ds).iter().map(|s| s.return_).collect();
     let (mode, episodes): (String, Vec<usize>) = match (&args.result, args.select) {
         (Some(r), _) => {
