@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # Reproduces the BC table of docs/RESULTS.md: filter the shared push dev set, train BC on six
 # selections with the same step budget, evaluate every policy in the official simulator.
-# Needs ../shared, target/release/sift and the .venv-sim of tools/eval_sim.py. About 30 minutes
+# Needs ../shared, target/release/sift and the .venv-sim of tools/eval_sim.py. About 40 minutes
 # on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-../shared/data/push-sim-mixed-dev.zarr}
 OUT=${OUT:-/tmp/sift-bc}
 STEPS=${STEPS:-6000}        # per policy: raw runs train STEPS, augmented runs 2/3 + 1/3
-EPISODES=${EPISODES:-20}
+EPISODES=${EPISODES:-40}
 SIFT=target/release/sift
 mkdir -p "$OUT"
 if [ ! -f "$OUT/sift.result.json" ]; then

@@ -59,7 +59,7 @@ enum Command {
     TrainBc(train_bc::TrainBcArgs),
     /// Run a policy: observations on stdin (raw f32 rows or JSON lines), actions on stdout.
     Act(act::ActArgs),
-    /// Write the selected episodes of a result (optionally x3 augmented) as v1 or .npz.
+    /// Write the selected episodes of a result (optionally x3 augmented) as v1, .npz or MCAP.
     Export(export::ExportArgs),
     /// Write the dataset followed by its -120 and -240 degree rotated copies (v1 format).
     Augment(augment::AugmentArgs),
@@ -72,7 +72,7 @@ enum Command {
     /// Log episodes (and their rotated copies) to the Rerun viewer or an .rrd file.
     #[cfg(feature = "rerun")]
     Rerun(rerun::RerunArgs),
-    /// Benchmarks: tile a dataset to full scale, time a full load.
+    /// Benchmarks and campaigns: tiling, loads, the MLP engine, export, corruption.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }
