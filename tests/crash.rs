@@ -124,3 +124,83 @@ fn sigkill_during_export_leaves_nothing_or_a_complete_dataset() {
         "the source is byte-identical"
     );
 }
+
+/// `sift augment` and `sift train-bc`, killed at seeded moments: the target is absent or
+/// complete, and the next run leaves no temporaries.
+#[test]
+fn augment_and_train_bc_leave_nothing_or_something_whole_under_sigkill() {
+    let dir = tempfile::tempdir().unwrap();
+    let sample = common::sample();
+    let cmd = |which: &str, out: &Path| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_sift"));
+        match which {
+            "augment" => c.args(["augment", sample.to_str().unwrap(), "--force", "--out"]),
+            _ => c.args([
+                "train-bc",
+                sample.to_str().unwrap(),
+                "--augment",
+                "--hidden",
+                "64,64",
+                "--steps",
+                "150",
+                "--finetune-steps",
+                "50",
+                "--force",
+                "--out",
+            ]),
+        };
+        c.arg(out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null());
+        c
+    };
+    let mut state: u64 = 0x0bad_5eed_4321_8765;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut nothing = 0;
+    for which in ["augment", "train-bc"] {
+        let target = dir.path().join(format!("{which}.out"));
+        let t0 = Instant::now();
+        assert!(cmd(which, &target).status().unwrap().success());
+        let full = t0.elapsed();
+        std::fs::remove_dir_all(&target).unwrap();
+        for _ in 0..5 {
+            let delay = full.mul_f64(1.2 * uniform());
+            let mut child = cmd(which, &target).spawn().unwrap();
+            std::thread::sleep(delay);
+            child.kill().unwrap();
+            child.wait().unwrap();
+            if target.exists() {
+                match which {
+                    "augment" => {
+                        let ds = sift::formats::read(&target, &Default::default()).unwrap();
+                        assert_eq!(ds.n_episodes(), 120);
+                    }
+                    _ => {
+                        sift::formats::policy::read_policy(&target).unwrap();
+                    }
+                }
+                std::fs::remove_dir_all(&target).unwrap();
+            } else {
+                nothing += 1;
+            }
+            assert!(cmd(which, &target).status().unwrap().success());
+            std::fs::remove_dir_all(&target).unwrap();
+            let leftovers: Vec<String> = std::fs::read_dir(dir.path())
+                .unwrap()
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with('.'))
+                .collect();
+            assert!(
+                leftovers.is_empty(),
+                "{which}: temporaries left: {leftovers:?}"
+            );
+        }
+    }
+    assert!(nothing > 0, "some kills must land mid-write");
+}
