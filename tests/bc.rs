@@ -293,3 +293,53 @@ fn the_weights_do_not_depend_on_the_thread_count() {
     };
     assert_eq!(train("1"), train("2"));
 }
+
+#[test]
+fn the_simulator_harness_speaks_the_act_protocol() {
+    // tools/eval_sim.py's SiftActor (the part that needs no simulator) against the library.
+    let Some(py) = common::python() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let policy = train_tiny(dir.path(), &[]);
+    let (d, obs) = sample_obs(3);
+    let mut expected = vec![0.0f32; 3 * ACTION_DIM];
+    formats::policy::read_policy(&policy)
+        .unwrap()
+        .act(&obs, &mut expected)
+        .unwrap();
+    let obs_file = dir.path().join("obs.f32");
+    std::fs::write(
+        &obs_file,
+        obs.iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
+    .unwrap();
+    let tools = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools");
+    let script = format!(
+        r#"
+import sys
+import numpy as np
+sys.path.insert(0, {tools:?})
+import eval_sim
+obs = np.fromfile(sys.argv[1], dtype="<f4").reshape(-1, {d})
+actor = eval_sim.SiftActor({sift:?}, {policy:?}, {d})
+for row in obs:
+    print(" ".join(repr(float(a)) for a in actor(row.astype(np.float64))))
+actor.close()
+"#,
+        tools = tools.display().to_string(),
+        sift = env!("CARGO_BIN_EXE_sift"),
+        policy = policy.display().to_string(),
+    );
+    let lines = common::python_lines(&py, &script, &obs_file);
+    assert_eq!(lines.len(), 3);
+    for (line, e) in lines.iter().zip(expected.chunks_exact(ACTION_DIM)) {
+        let got: Vec<f32> = line.split(' ').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(got.len(), ACTION_DIM);
+        for (g, e) in got.iter().zip(e) {
+            assert!((g - e).abs() < 1e-6, "{g} vs {e}");
+        }
+    }
+}
