@@ -599,14 +599,14 @@ pub fn run(args: &CorruptArgs) -> Result<ExitCode> {
         let case_dir = dir.join(format!("case-{i}"));
         let (target, what) = make_case(&dir, &targets, args.seed, i, &case_dir)?;
         let path = case_dir.join(target.base_name());
-        let base = fingerprint(&formats::read(
-            &dir.join(target.base_name()),
-            &ReadOptions::default(),
-        )?);
+        let orig = formats::read(&dir.join(target.base_name()), &ReadOptions::default())?;
         outln!("case {i} ({}): {what}", target.name());
-        outln!("{}: {}", path.display(), read_and_check(&path, &base));
+        outln!(
+            "{}: {}",
+            path.display(),
+            read_and_check(&path, &fingerprint(&orig))
+        );
         if let Ok(case) = formats::read(&path, &ReadOptions::default()) {
-            let orig = formats::read(&dir.join(target.base_name()), &ReadOptions::default())?;
             for line in differences(&orig, &case) {
                 outln!("  {line}");
             }

@@ -344,6 +344,12 @@ pub fn first_non_finite(data: &[f32], width: usize) -> Option<(usize, usize, f32
     use rayon::prelude::*;
     const BLOCK: usize = 1 << 16;
     let width = width.max(1);
+    if data.len() <= BLOCK {
+        // One block: scanning is cheaper than handing it to the pool (`Policy::act` checks a
+        // single observation per simulator step).
+        let i = data.iter().position(|v| !v.is_finite())?;
+        return Some((i / width, i % width, data[i]));
+    }
     let block = data
         .par_chunks(BLOCK)
         .position_first(|c| c.iter().any(|v| !v.is_finite()))?;
