@@ -49,6 +49,14 @@ fn sample_obs(rows: usize) -> (usize, Vec<f32>) {
     (d, ds.observations()[..rows * d].to_vec())
 }
 
+/// What the library's `Policy::act` answers for `obs`, read from the policy directory.
+fn library_actions(policy: &Path, obs: &[f32]) -> Vec<f32> {
+    let mut policy = formats::policy::read_policy(policy).unwrap();
+    let mut actions = vec![0.0f32; obs.len() / policy.obs_dim() * ACTION_DIM];
+    policy.act(obs, &mut actions).unwrap();
+    actions
+}
+
 fn act_process(policy: &Path, json: bool) -> std::process::Child {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_sift"));
     cmd.arg("act").arg(policy);
@@ -135,11 +143,7 @@ fn act_answers_each_binary_row_as_it_comes_and_matches_the_library() {
     let policy = train_tiny(dir.path(), &[]);
     let rows = 25;
     let (d, obs) = sample_obs(rows);
-    let mut expected = vec![0.0f32; rows * ACTION_DIM];
-    formats::policy::read_policy(&policy)
-        .unwrap()
-        .act(&obs, &mut expected)
-        .unwrap();
+    let expected = library_actions(&policy, &obs);
     // Interactive, as a simulator drives it: one row out, one answer back, before the next.
     let mut child = act_process(&policy, false);
     let mut stdin = child.stdin.take().unwrap();
@@ -184,11 +188,7 @@ fn act_speaks_json_lines() {
     let dir = tempfile::tempdir().unwrap();
     let policy = train_tiny(dir.path(), &[]);
     let (d, obs) = sample_obs(3);
-    let mut expected = vec![0.0f32; 3 * ACTION_DIM];
-    formats::policy::read_policy(&policy)
-        .unwrap()
-        .act(&obs, &mut expected)
-        .unwrap();
+    let expected = library_actions(&policy, &obs);
     let input: String = obs
         .chunks_exact(d)
         .map(|r| serde_json::to_string(r).unwrap() + "\n")
@@ -272,18 +272,26 @@ fn the_weights_do_not_depend_on_the_thread_count() {
     let train = |threads: &str| {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("p");
-        let run = Command::new(env!("CARGO_BIN_EXE_sift"))
-            .env("RAYON_NUM_THREADS", threads)
-            .args(["train-bc", sample.to_str().unwrap(), "--out"])
-            .arg(&out)
-            .args(["--hidden", "64,64", "--batch", "512", "--steps", "40"])
-            .args(["--finetune-steps", "20", "--augment", "--select", "top50"])
-            .output()
-            .unwrap();
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
+        let out_arg = out.display().to_string();
+        common::sift_ok_with_env(
+            &[("RAYON_NUM_THREADS", threads)],
+            &[
+                "train-bc",
+                sample.to_str().unwrap(),
+                "--out",
+                &out_arg,
+                "--hidden",
+                "64,64",
+                "--batch",
+                "512",
+                "--steps",
+                "40",
+                "--finetune-steps",
+                "20",
+                "--augment",
+                "--select",
+                "top50",
+            ],
         );
         (
             std::fs::read(out.join("policy.safetensors")).unwrap(),
@@ -303,11 +311,7 @@ fn the_simulator_harness_speaks_the_act_protocol() {
     let dir = tempfile::tempdir().unwrap();
     let policy = train_tiny(dir.path(), &[]);
     let (d, obs) = sample_obs(3);
-    let mut expected = vec![0.0f32; 3 * ACTION_DIM];
-    formats::policy::read_policy(&policy)
-        .unwrap()
-        .act(&obs, &mut expected)
-        .unwrap();
+    let expected = library_actions(&policy, &obs);
     let obs_file = dir.path().join("obs.f32");
     std::fs::write(
         &obs_file,

@@ -26,6 +26,27 @@ fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
+/// A seeded stream of uniform numbers in [0, 1) for kill moments (xorshift; no dependency
+/// needed for a few dozen numbers).
+fn kill_moments(mut state: u64) -> impl FnMut() -> f64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Names of the hidden entries of `dir` (the atomic writers' temporaries start with a dot).
+fn temporaries(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect()
+}
+
 fn export_cmd(result: &Path, out: &Path, format: &str) -> std::process::Command {
     let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_sift"));
     c.args(["export", common::sample().to_str().unwrap(), "--result"])
@@ -44,14 +65,7 @@ fn sigkill_during_export_leaves_nothing_or_a_complete_dataset() {
     let dir = tempfile::tempdir().unwrap();
     // Every episode, x3: the longest export the sample allows.
     let all = common::select_all(dir.path(), 40);
-    // A seeded stream of kill moments (xorshift; no dependency needed for 24 numbers).
-    let mut state: u64 = 0x5eed_5eed_1234_5678;
-    let mut uniform = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = kill_moments(0x5eed_5eed_1234_5678);
     let mut outcomes = [0usize; 2]; // [nothing, complete]
     for format in ["zarr", "npz", "mcap"] {
         let reference = dir.path().join(format!("reference.{format}"));
@@ -98,12 +112,7 @@ fn sigkill_during_export_leaves_nothing_or_a_complete_dataset() {
                     .unwrap()
                     .success()
             );
-            let leftovers: Vec<String> = std::fs::read_dir(dir.path())
-                .unwrap()
-                .flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with('.'))
-                .collect();
+            let leftovers = temporaries(dir.path());
             assert!(
                 leftovers.is_empty(),
                 "{format}: temporaries left: {leftovers:?}"
@@ -154,13 +163,7 @@ fn augment_and_train_bc_leave_nothing_or_something_whole_under_sigkill() {
             .stderr(std::process::Stdio::null());
         c
     };
-    let mut state: u64 = 0x0bad_5eed_4321_8765;
-    let mut uniform = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = kill_moments(0x0bad_5eed_4321_8765);
     let mut nothing = 0;
     for which in ["augment", "train-bc"] {
         let target = dir.path().join(format!("{which}.out"));
@@ -190,12 +193,7 @@ fn augment_and_train_bc_leave_nothing_or_something_whole_under_sigkill() {
             }
             assert!(cmd(which, &target).status().unwrap().success());
             std::fs::remove_dir_all(&target).unwrap();
-            let leftovers: Vec<String> = std::fs::read_dir(dir.path())
-                .unwrap()
-                .flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with('.'))
-                .collect();
+            let leftovers = temporaries(dir.path());
             assert!(
                 leftovers.is_empty(),
                 "{which}: temporaries left: {leftovers:?}"

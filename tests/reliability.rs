@@ -197,16 +197,7 @@ fn tree_bytes(root: &Path) -> Vec<(String, Vec<u8>)> {
 }
 
 fn sift_with_threads(threads: &str, args: &[&str]) {
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_sift"))
-        .env("RAYON_NUM_THREADS", threads)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    common::sift_ok_with_env(&[("RAYON_NUM_THREADS", threads)], args);
 }
 
 #[test]

@@ -37,6 +37,21 @@ pub fn sift(args: &[&str]) -> Output {
         .expect("the sift binary runs")
 }
 
+/// Runs the `sift` binary with extra environment variables and asserts that it succeeds.
+pub fn sift_ok_with_env(env: &[(&str, &str)], args: &[&str]) -> Output {
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_sift"))
+        .envs(env.iter().copied())
+        .args(args)
+        .output()
+        .expect("the sift binary runs");
+    assert!(
+        run.status.success(),
+        "sift {args:?}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    run
+}
+
 /// Copies an LMDB-backed Zarr store key by key; `edit(key, value)` may change or drop a value.
 pub fn copy_lmdb_with(
     src: &Path,
