@@ -1,7 +1,9 @@
 """PyTorch twin of `sift bench nn`: the same networks, batch, loss and optimiser, on the CPU.
 
 usage: python3 -m venv .venv-torch && .venv-torch/bin/pip install torch numpy
-       .venv-torch/bin/python bench/torch_mlp.py [--threads 2] [--seconds 3]
+       .venv-torch/bin/python bench/torch_mlp.py [--threads 2] [--seconds 3] [--precision bf16]
+With --precision bf16 the forward and backward run under torch.autocast("cpu", bfloat16) (oneDNN's
+AMX kernels where the CPU has them), PyTorch's counterpart of `sift bench nn --precision bf16`.
 Prints one JSON line per network with the same fields as `sift bench nn`. Not part of the tests.
 """
 import argparse
@@ -62,7 +64,12 @@ def main():
     p.add_argument("--seconds", type=float, default=3.0)
     p.add_argument("--batch", type=int, default=1024)
     p.add_argument("--obs-dim", type=int, default=139)
+    p.add_argument("--precision", choices=["f32", "bf16"], default="f32")
     args = p.parse_args()
+    bf16 = args.precision == "bf16"
+
+    def autocast():
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     b, d = args.batch, args.obs_dim
@@ -75,7 +82,7 @@ def main():
         print(json.dumps({
             "net": name, "batch": b, "train_steps_per_s": train, "train_samples_per_s": train * b,
             "infer_samples_per_s": infer * b, "forward_macs_per_sample": macs,
-            "threads": torch.get_num_threads(), "torch": torch.__version__,
+            "threads": torch.get_num_threads(), "torch": torch.__version__, "precision": args.precision,
         }), flush=True)
 
     net = Classifier(d)
@@ -84,13 +91,15 @@ def main():
 
     def train_step():
         opt.zero_grad(set_to_none=True)
-        ce(net(x, a), labels).backward()
+        with autocast():
+            loss = ce(net(x, a), labels)
+        loss.backward()
         opt.step()
 
     net.train()
     train = rate(args.seconds, train_step)
     net.eval()
-    with torch.no_grad():
+    with torch.no_grad(), autocast():
         infer = rate(args.seconds, lambda: net(x, a))
     macs = sum(m.in_features * m.out_features for m in net.modules() if isinstance(m, nn.Linear))
     report("classifier", train, infer, macs)
@@ -103,13 +112,15 @@ def main():
 
         def step():
             opt.zero_grad(set_to_none=True)
-            mse(spec(x), t).backward()
+            with autocast():
+                loss = mse(spec(x).float(), t)
+            loss.backward()
             opt.step()
 
         spec.train()
         train = rate(args.seconds, step)
         spec.eval()
-        with torch.no_grad():
+        with torch.no_grad(), autocast():
             infer = rate(args.seconds, lambda: spec(x))
         macs = sum(m.in_features * m.out_features for m in spec.modules() if isinstance(m, nn.Linear))
         report(name, train, infer, macs)

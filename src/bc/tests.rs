@@ -156,6 +156,8 @@ fn the_folded_policy_acts_like_the_training_network() {
     for row in x.chunks_exact_mut(ds.obs_dim()) {
         super::policy::standardise_row(row, &meta, &low, &high);
     }
+    // The policy runs in f32 whatever the training used; compare with the f32 function.
+    out.net.set_precision(crate::nn::Precision::F32);
     let reference = out.net.forward(&x, rows, Mode::Eval).to_vec();
     let worst = actions
         .iter()

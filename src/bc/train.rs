@@ -18,7 +18,7 @@ use super::policy::{POLICY_VERSION, Policy, PolicyMeta, bc_spec, standardise_row
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
 use crate::error::{Result, SiftError};
-use crate::nn::{Adam, AdamConfig, Mlp, Mode, loss};
+use crate::nn::{Adam, AdamConfig, Mlp, Mode, Precision, loss};
 use crate::symmetry::{Rotation, Symmetry};
 
 /// How long a phase trains.
@@ -75,6 +75,10 @@ pub struct BcConfig {
     pub checkpoint_every: usize,
     /// Seed of the initialisation, the split and the sampling.
     pub seed: u64,
+    /// Arithmetic of the network's matrix products during training (bf16 operands on AMX, f32
+    /// sums); the saved policy always runs in f32.
+    #[serde(default)]
+    pub precision: Precision,
 }
 
 impl Default for BcConfig {
@@ -96,6 +100,7 @@ impl Default for BcConfig {
             eval_every: 500,
             checkpoint_every: 0,
             seed: 0,
+            precision: Precision::Bf16,
         }
     }
 }
@@ -390,7 +395,11 @@ pub fn train(
         meta,
         low,
         high,
-        net: Mlp::new(&spec, config.seed).without_input_grad(),
+        net: {
+            let mut net = Mlp::new(&spec, config.seed).without_input_grad();
+            net.set_precision(config.precision);
+            net
+        },
         batch_obs: vec![0.0; batch * ds.obs_dim()],
         batch_act: vec![0.0; batch * ACTION_DIM],
         grad: vec![0.0; batch * ACTION_DIM],

@@ -153,11 +153,34 @@ pub struct NnArgs {
     /// Seconds to run each measurement.
     #[arg(long, default_value_t = 3.0)]
     seconds: f64,
+    /// Arithmetic of the matrix products: f32, or bf16 operands with f32 sums (AMX).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::Bf16)]
+    precision: PrecisionArg,
+}
+
+/// `--precision` of the commands that train networks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionArg {
+    /// f32 operands and sums.
+    F32,
+    /// bf16 operands, f32 sums, on Intel AMX (f32 where the CPU has none).
+    Bf16,
+}
+
+impl From<PrecisionArg> for sift::nn::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F32 => sift::nn::Precision::F32,
+            PrecisionArg::Bf16 => sift::nn::Precision::Bf16,
+        }
+    }
 }
 
 #[derive(Serialize)]
 struct NnReport {
     net: &'static str,
+    /// What the products really used here.
+    precision: sift::nn::Precision,
     batch: usize,
     train_steps_per_s: f64,
     train_samples_per_s: f64,
@@ -194,6 +217,7 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     let labels: Vec<u8> = (0..b).map(|i| (i % 2) as u8).collect();
     let targets: Vec<f32> = pseudo(b * 9, 3).iter().map(|v| v * 0.3).collect();
     let threads = rayon::current_num_threads();
+    let precision = sift::nn::Precision::from(args.precision).effective();
     let mut reports = Vec::new();
 
     // The filter's classifier: state encoder 512-512-256-128-18, action concatenated,
@@ -201,6 +225,7 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     let encoder = MlpSpec::mlp(d, &[512, 512, 256, 128], 18, None);
     let predictor = MlpSpec::mlp(18 + 9, &[128, 128], 2, None);
     let mut net = ConcatNet::new(&encoder, 9, &predictor, 0);
+    net.set_precision(precision);
     let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
     let mut g = vec![0.0; b * 2];
     let train = rate(args.seconds, || {
@@ -214,6 +239,7 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     });
     reports.push(NnReport {
         net: "classifier",
+        precision,
         batch: b,
         train_steps_per_s: train,
         train_samples_per_s: train * b as f64,
@@ -230,6 +256,7 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
         let out_dim = spec.output_dim();
         let t = &targets[..b * out_dim];
         let mut net = Mlp::new(&spec, 0).without_input_grad();
+        net.set_precision(precision);
         let mut adam = Adam::new(AdamConfig::new(1e-3, 0.0), &mut net);
         let mut g = vec![0.0; b * out_dim];
         let train = rate(args.seconds, || {
@@ -243,6 +270,7 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
         });
         reports.push(NnReport {
             net: name,
+            precision,
             batch: b,
             train_steps_per_s: train,
             train_samples_per_s: train * b as f64,

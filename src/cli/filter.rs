@@ -62,6 +62,10 @@ pub struct FilterArgs {
     /// Classifiers per turn (their mean p(expert) is the confidence).
     #[arg(long, default_value_t = 1)]
     ensemble: usize,
+    /// Arithmetic of the network's matrix products: bf16 operands with f32 sums on Intel AMX
+    /// (f32 where the CPU has none), or f32 throughout.
+    #[arg(long, value_enum, default_value_t = crate::cli::bench::PrecisionArg::Bf16)]
+    precision: crate::cli::bench::PrecisionArg,
 }
 
 /// One line of a confusion matrix report.
@@ -104,6 +108,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         config.threshold = Threshold::Adaptive { cap: 0.96 };
     }
     config.ensemble = args.ensemble;
+    config.precision = args.precision.into();
     if args.real_negatives {
         config.negatives.low_confidence_transition = 1.0;
     }

@@ -54,6 +54,10 @@ pub struct TrainBcArgs {
     /// Seed of initialisation, split and sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Arithmetic of the network's matrix products: bf16 operands with f32 sums on Intel AMX
+    /// (f32 where the CPU has none), or f32 throughout.
+    #[arg(long, value_enum, default_value_t = crate::cli::bench::PrecisionArg::Bf16)]
+    precision: crate::cli::bench::PrecisionArg,
     /// Optimiser steps of the first phase (augmented, or the only raw phase) [paper: 500000].
     #[arg(long, conflicts_with = "epochs")]
     steps: Option<usize>,
@@ -147,6 +151,7 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
         eval_every: args.eval_every,
         checkpoint_every: args.checkpoint_every,
         seed: args.seed,
+        precision: args.precision.into(),
         ..BcConfig::default()
     };
     let first = ds.origin().first_episode;

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Task;
+use crate::nn::Precision;
 
 /// How the first positives are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -139,6 +140,10 @@ pub struct FilterConfig {
     pub ensemble: usize,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
+    /// Arithmetic of the classifier's matrix products (bf16 operands on AMX, f32 sums; results
+    /// written before it existed were f32).
+    #[serde(default)]
+    pub precision: Precision,
 }
 
 impl FilterConfig {
@@ -165,6 +170,7 @@ impl FilterConfig {
             max_turns: 5,
             ensemble: 1,
             seed: 0,
+            precision: Precision::Bf16,
         }
     }
 }

@@ -184,7 +184,9 @@ fn classifier(obs_dim: usize, config: &FilterConfig, seed: u64) -> ConcatNet {
     };
     let encoder = MlpSpec::mlp(obs_dim, &hidden, encoding, None);
     let predictor = MlpSpec::mlp(encoding + ACTION_DIM, &config.predictor, 2, None);
-    ConcatNet::new(&encoder, ACTION_DIM, &predictor, seed)
+    let mut net = ConcatNet::new(&encoder, ACTION_DIM, &predictor, seed);
+    net.set_precision(config.precision);
+    net
 }
 
 /// p(expert) of every transition under `net` (eval mode, in large batches).

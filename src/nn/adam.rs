@@ -1,7 +1,10 @@
 //! Adam, as PyTorch's `torch.optim.Adam` (L2 `weight_decay` added to the gradient, which is what
 //! the paper's code used) or, with `decoupled`, as `AdamW`.
 
+use rayon::prelude::*;
+
 use super::Params;
+use super::kernels::{AdamStep, adam_update};
 
 /// Optimiser settings.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -72,27 +75,35 @@ impl Adam {
         let bias2 = 1.0 - c.beta2.powi(self.step);
         let step_size = c.lr / bias1;
         let inv_sqrt_bias2 = 1.0 / bias2.sqrt();
+        let constants = AdamStep {
+            step_size,
+            inv_sqrt_bias2,
+            beta1: c.beta1,
+            beta2: c.beta2,
+            eps: c.eps,
+            l2: if c.decoupled { 0.0 } else { c.weight_decay },
+            decay: if c.decoupled {
+                c.lr * c.weight_decay
+            } else {
+                0.0
+            },
+        };
+        // Element-wise, so any split gives the same numbers; chunks of 64 Ki over the threads.
+        const CHUNK: usize = 1 << 16;
         for ((param, grad), (m, v)) in net
             .params_and_grads()
             .into_iter()
             .zip(self.m.iter_mut().zip(self.v.iter_mut()))
         {
-            for (((p, &g), mi), vi) in param
-                .iter_mut()
-                .zip(grad)
-                .zip(m.iter_mut())
-                .zip(v.iter_mut())
-            {
-                let g = if c.decoupled {
-                    *p -= c.lr * c.weight_decay * *p;
-                    g
-                } else {
-                    g + c.weight_decay * *p
-                };
-                *mi = c.beta1 * *mi + (1.0 - c.beta1) * g;
-                *vi = c.beta2 * *vi + (1.0 - c.beta2) * g * g;
-                *p -= step_size * *mi / (vi.sqrt() * inv_sqrt_bias2 + c.eps);
+            if param.len() <= CHUNK {
+                adam_update(param, grad, m, v, constants);
+                continue;
             }
+            param
+                .par_chunks_mut(CHUNK)
+                .zip(grad.par_chunks(CHUNK))
+                .zip(m.par_chunks_mut(CHUNK).zip(v.par_chunks_mut(CHUNK)))
+                .for_each(|((p, g), (m, v))| adam_update(p, g, m, v, constants));
         }
     }
 }

@@ -3,8 +3,8 @@
 //! The shape of the paper's classifier (a state encoder, then the action concatenated to the
 //! encoding, then a predictor), kept generic: the engine knows nothing of states or actions.
 
-use super::Params;
 use super::mlp::{Mlp, MlpSpec, Mode};
+use super::{Params, Precision};
 
 /// `predictor([encoder(x), side])`.
 #[derive(Debug, Clone)]
@@ -26,6 +26,12 @@ impl ConcatNet {
             joined: Vec::new(),
             grad_encoding: Vec::new(),
         }
+    }
+
+    /// Sets the arithmetic of both parts' matrix products.
+    pub fn set_precision(&mut self, precision: Precision) {
+        self.encoder.set_precision(precision);
+        self.predictor.set_precision(precision);
     }
 
     /// The two parts.

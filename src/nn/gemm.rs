@@ -1,15 +1,23 @@
-//! A safe matrix product over the `gemm` crate (AVX-512/AVX2 kernels, rayon threads).
+//! A safe matrix product over the `gemm` crate (AVX-512/AVX2 kernels, rayon threads), or over
+//! AMX tiles with bf16 operands when [`Precision::Bf16`] is asked for and the CPU has them.
 //!
 //! All matrices are dense row-major `f32` slices; an operand may be used transposed. The
 //! dimension checks below are what makes the one `unsafe` call sound.
 
+use super::Precision;
+
 /// Products smaller than this many multiply-adds run on one thread (threading costs more).
 const PARALLEL_MIN_MACS: usize = 1 << 20;
+
+/// Products with a dimension below this stay f32 with `Precision::Bf16` too: padding to the
+/// tiles' 32 would waste more than the tiles gain (the networks' 2-, 9- and 18-wide heads).
+const BF16_MIN_DIM: usize = 32;
 
 /// `c (m x n) = a' (m x k) * b' (k x n)`, or `c += ...` with `accumulate`.
 ///
 /// `a'` is `a` (stored m x k) or, with `a_t`, the transpose of `a` (stored k x m); likewise `b'`
-/// is `b` (k x n) or the transpose of `b` (stored n x k).
+/// is `b` (k x n) or the transpose of `b` (stored n x k). With [`Precision::Bf16`] (and AMX
+/// here, see [`super::bf16_available`]) the operands are rounded to bf16 and summed in f32.
 #[allow(clippy::too_many_arguments)]
 pub fn matmul(
     c: &mut [f32],
@@ -21,6 +29,7 @@ pub fn matmul(
     n: usize,
     k: usize,
     accumulate: bool,
+    precision: Precision,
 ) {
     // These checks are the safety argument of the call below: every index the kernel touches,
     // (i, j) of c, (i, p) of a' and (p, j) of b', lies inside its slice.
@@ -36,6 +45,13 @@ pub fn matmul(
         }
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if precision == Precision::Bf16 && m.min(n).min(k) >= BF16_MIN_DIM && super::bf16_available() {
+        super::amx::matmul_bf16(c, a, a_t, b, b_t, m, n, k, accumulate);
+        return;
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = precision;
     let (a_rs, a_cs) = if a_t {
         (1, m as isize)
     } else {
@@ -112,13 +128,13 @@ mod tests {
             .collect();
         for (a_t, b_t) in [(false, false), (true, false), (false, true), (true, true)] {
             let mut c = vec![1.0; m * n];
-            matmul(&mut c, &a, a_t, &b, b_t, m, n, k, false);
+            matmul(&mut c, &a, a_t, &b, b_t, m, n, k, false, Precision::F32);
             let expected = naive(&a, a_t, &b, b_t, m, n, k);
             for (x, y) in c.iter().zip(&expected) {
                 assert!((x - y).abs() < 1e-4, "{a_t} {b_t}");
             }
             // Accumulate adds to what is there.
-            matmul(&mut c, &a, a_t, &b, b_t, m, n, k, true);
+            matmul(&mut c, &a, a_t, &b, b_t, m, n, k, true, Precision::F32);
             for (x, y) in c.iter().zip(&expected) {
                 assert!((x - 2.0 * y).abs() < 2e-4);
             }
@@ -131,7 +147,7 @@ mod tests {
         let a: Vec<f32> = (0..m * k).map(|i| ((i % 17) as f32 - 8.0) / 9.0).collect();
         let b: Vec<f32> = (0..k * n).map(|i| ((i % 19) as f32 - 9.0) / 7.0).collect();
         let mut c = vec![0.0; m * n];
-        matmul(&mut c, &a, false, &b, true, m, n, k, false);
+        matmul(&mut c, &a, false, &b, true, m, n, k, false, Precision::F32);
         let expected = naive(&a, false, &b, true, m, n, k);
         for (x, y) in c.iter().zip(&expected) {
             assert!((x - y).abs() < 1e-3);

@@ -10,7 +10,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::Precision;
 use super::gemm::matmul;
+use super::kernels;
 
 /// Training (batch statistics, caches for backward) or evaluation (running statistics).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -164,6 +166,8 @@ pub struct Mlp {
     batch: usize,
     /// Whether `backward` computes the gradient with respect to the input (off saves a GEMM).
     input_grad: bool,
+    /// The arithmetic of the Linear layers' products.
+    precision: Precision,
 }
 
 fn uniform(rng: &mut ChaCha8Rng, n: usize, bound: f32) -> Vec<f32> {
@@ -228,7 +232,18 @@ impl Mlp {
             grad_b: Vec::new(),
             batch: 0,
             input_grad: true,
+            precision: Precision::F32,
         }
+    }
+
+    /// Sets the arithmetic of the matrix products (f32 by default).
+    pub fn set_precision(&mut self, precision: Precision) {
+        self.precision = precision;
+    }
+
+    /// The arithmetic of the matrix products.
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// Skips the gradient with respect to the input in `backward` (a network whose input is
@@ -274,7 +289,14 @@ impl Mlp {
             let (before, after) = self.acts.split_at_mut(i + 1);
             let input = &before[i][..batch * self.widths[i]];
             let output = &mut after[0][..batch * self.widths[i + 1]];
-            forward_layer(&mut self.layers[i], input, output, batch, mode);
+            forward_layer(
+                &mut self.layers[i],
+                input,
+                output,
+                batch,
+                mode,
+                self.precision,
+            );
         }
         let last = self.widths.len() - 1;
         &self.acts[last][..batch * self.widths[last]]
@@ -299,6 +321,7 @@ impl Mlp {
                 g_in,
                 batch,
                 i == 0 && !self.input_grad,
+                self.precision,
             );
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
         }
@@ -462,6 +485,53 @@ fn fill_bias(out: &mut [f32], bias: &[f32]) {
     }
 }
 
+/// `sums` = column sums of `g` (rows of width `d`): each half of the rows on its own thread, then
+/// added (a fixed order whatever the number of threads).
+fn column_sums_in_halves(g: &[f32], d: usize, sums: &mut [f32]) {
+    let half = g.len() / d.max(1) / 2 * d;
+    let mut second = vec![0.0f32; d];
+    sums.fill(0.0);
+    rayon::join(
+        || kernels::add_column_sums(sums, &g[..half], d),
+        || kernels::add_column_sums(&mut second, &g[half..], d),
+    );
+    for (s, t) in sums.iter_mut().zip(&second) {
+        *s += t;
+    }
+}
+
+/// BatchNorm's `sum_g` and `sum_gh` over the batch, in halves as [`column_sums_in_halves`].
+fn batchnorm_grad_sums_in_halves(
+    g: &[f32],
+    h: &[f32],
+    d: usize,
+    sum_g: &mut [f32],
+    sum_gh: &mut [f32],
+) {
+    let half = g.len() / d.max(1) / 2 * d;
+    let (mut second_g, mut second_gh) = (vec![0.0f32; d], vec![0.0f32; d]);
+    sum_g.fill(0.0);
+    sum_gh.fill(0.0);
+    rayon::join(
+        || kernels::add_batchnorm_grad_sums(sum_g, sum_gh, &g[..half], &h[..half], d),
+        || {
+            kernels::add_batchnorm_grad_sums(
+                &mut second_g,
+                &mut second_gh,
+                &g[half..],
+                &h[half..],
+                d,
+            )
+        },
+    );
+    for (s, t) in sum_g.iter_mut().zip(&second_g) {
+        *s += t;
+    }
+    for (s, t) in sum_gh.iter_mut().zip(&second_gh) {
+        *s += t;
+    }
+}
+
 /// Per-column mean and biased variance of a (rows x d) matrix, two-pass in f32 per half and
 /// combined (Chan's formula), in parallel over the halves.
 fn column_moments(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
@@ -469,21 +539,12 @@ fn column_moments(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
     let moments = |part: &[f32]| -> (f32, Vec<f32>, Vec<f32>) {
         let n = (part.len() / d.max(1)) as f32;
         let mut mean = vec![0.0f32; d];
-        for row in part.chunks_exact(d) {
-            for (m, v) in mean.iter_mut().zip(row) {
-                *m += v;
-            }
-        }
+        kernels::add_column_sums(&mut mean, part, d);
         for m in &mut mean {
             *m /= n.max(1.0);
         }
         let mut m2 = vec![0.0f32; d];
-        for row in part.chunks_exact(d) {
-            for ((s, v), m) in m2.iter_mut().zip(row).zip(&mean) {
-                let e = v - m;
-                *s += e * e;
-            }
-        }
+        kernels::add_column_squares(&mut m2, part, &mean, d);
         (n, mean, m2)
     };
     let half = rows / 2 * d;
@@ -499,7 +560,14 @@ fn column_moments(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
     (mean, var)
 }
 
-fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: usize, mode: Mode) {
+fn forward_layer(
+    layer: &mut Layer,
+    input: &[f32],
+    output: &mut [f32],
+    batch: usize,
+    mode: Mode,
+    precision: Precision,
+) {
     use rayon::prelude::*;
     match layer {
         Layer::Linear {
@@ -511,7 +579,7 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
         } => {
             fill_bias(output, bias);
             matmul(
-                output, input, false, weight, true, batch, *out_dim, *in_dim, true,
+                output, input, false, weight, true, batch, *out_dim, *in_dim, true, precision,
             );
         }
         Layer::BatchNorm {
@@ -540,15 +608,7 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
                     output
                         .par_chunks_mut(ROWS_PER_TASK * d)
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
-                        .for_each(|(o, x)| {
-                            for (orow, xrow) in o.chunks_exact_mut(d).zip(x.chunks_exact(d)) {
-                                for (((o, x), s), t) in
-                                    orow.iter_mut().zip(xrow).zip(&scale).zip(&shift)
-                                {
-                                    *o = x * s + t;
-                                }
-                            }
-                        });
+                        .for_each(|(o, x)| kernels::affine_rows(o, x, &scale, &shift, d));
                 }
                 Mode::Train => {
                     let (mean, var) = column_moments(input, d);
@@ -572,24 +632,7 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
                         .zip(xhat.par_chunks_mut(ROWS_PER_TASK * d))
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
                         .for_each(|((o, h), x)| {
-                            for ((orow, hrow), xrow) in o
-                                .chunks_exact_mut(d)
-                                .zip(h.chunks_exact_mut(d))
-                                .zip(x.chunks_exact(d))
-                            {
-                                for (((((o, h), x), m), s), (g, b)) in orow
-                                    .iter_mut()
-                                    .zip(hrow.iter_mut())
-                                    .zip(xrow)
-                                    .zip(&mean)
-                                    .zip(inv_std)
-                                    .zip(gamma.iter().zip(beta))
-                                {
-                                    let v = (x - m) * s;
-                                    *h = v;
-                                    *o = v * g + b;
-                                }
-                            }
+                            kernels::batchnorm_rows(o, h, x, &mean, inv_std, gamma, beta, d)
                         });
                 }
             }
@@ -598,11 +641,7 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
             output
                 .par_chunks_mut(1 << 16)
                 .zip(input.par_chunks(1 << 16))
-                .for_each(|(o, x)| {
-                    for (o, x) in o.iter_mut().zip(x) {
-                        *o = x.max(0.0);
-                    }
-                });
+                .for_each(|(o, x)| kernels::relu(o, x));
         }
         Layer::Tanh { scale } => {
             let scale = *scale;
@@ -613,6 +652,7 @@ fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], batch: us
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn backward_layer(
     layer: &mut Layer,
     input: &[f32],
@@ -621,6 +661,7 @@ fn backward_layer(
     g_in: &mut [f32],
     batch: usize,
     skip_input_grad: bool,
+    precision: Precision,
 ) {
     match layer {
         Layer::Linear {
@@ -642,19 +683,15 @@ fn backward_layer(
                 *in_dim,
                 batch,
                 false,
+                precision,
             );
-            grad_bias.fill(0.0);
-            for row in g_out.chunks_exact(*out_dim) {
-                for (gb, g) in grad_bias.iter_mut().zip(row) {
-                    *gb += g;
-                }
-            }
+            column_sums_in_halves(g_out, *out_dim, grad_bias);
             if skip_input_grad {
                 return;
             }
             // dx (batch x in) = g (batch x out) * W (out x in)
             matmul(
-                g_in, g_out, false, weight, false, batch, *in_dim, *out_dim, false,
+                g_in, g_out, false, weight, false, batch, *in_dim, *out_dim, false, precision,
             );
         }
         Layer::BatchNorm {
@@ -668,19 +705,7 @@ fn backward_layer(
         } => {
             use rayon::prelude::*;
             let d = *dim;
-            grad_gamma.fill(0.0);
-            grad_beta.fill(0.0);
-            for (g, h) in g_out.chunks_exact(d).zip(xhat.chunks_exact(d)) {
-                for (((gb, gg), g), h) in grad_beta
-                    .iter_mut()
-                    .zip(grad_gamma.iter_mut())
-                    .zip(g)
-                    .zip(h)
-                {
-                    *gb += g;
-                    *gg += g * h;
-                }
-            }
+            batchnorm_grad_sums_in_halves(g_out, xhat, d, grad_beta, grad_gamma);
             // dx = gamma * inv_std / N * (N g - sum(g) - xhat * sum(g * xhat))
             let n = batch as f32;
             let k: Vec<f32> = gamma
@@ -693,22 +718,7 @@ fn backward_layer(
                 .zip(g_out.par_chunks(ROWS_PER_TASK * d))
                 .zip(xhat.par_chunks(ROWS_PER_TASK * d))
                 .for_each(|((gi, g), h)| {
-                    for ((girow, grow), hrow) in gi
-                        .chunks_exact_mut(d)
-                        .zip(g.chunks_exact(d))
-                        .zip(h.chunks_exact(d))
-                    {
-                        for (((((gi, g), h), k), sg), sgh) in girow
-                            .iter_mut()
-                            .zip(grow)
-                            .zip(hrow)
-                            .zip(&k)
-                            .zip(sum_g)
-                            .zip(sum_gh)
-                        {
-                            *gi = k * (n * g - sg - h * sgh);
-                        }
-                    }
+                    kernels::batchnorm_backward_rows(gi, g, h, &k, n, sum_g, sum_gh, d)
                 });
         }
         Layer::Relu => {
@@ -716,11 +726,7 @@ fn backward_layer(
             g_in.par_chunks_mut(1 << 16)
                 .zip(g_out.par_chunks(1 << 16))
                 .zip(output.par_chunks(1 << 16))
-                .for_each(|((gi, g), o)| {
-                    for ((gi, g), o) in gi.iter_mut().zip(g).zip(o) {
-                        *gi = if *o > 0.0 { *g } else { 0.0 };
-                    }
-                });
+                .for_each(|((gi, g), o)| kernels::relu_backward(gi, g, o));
         }
         Layer::Tanh { scale } => {
             for ((gi, g), o) in g_in.iter_mut().zip(g_out).zip(output) {

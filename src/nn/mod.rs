@@ -11,8 +11,11 @@
 //! `<layer>.running_mean`, `<layer>.running_var`) with the architecture as JSON in the metadata.
 
 pub mod adam;
+#[cfg(target_arch = "x86_64")]
+mod amx;
 pub mod concat;
 pub(crate) mod gemm;
+mod kernels;
 pub mod loss;
 pub mod mlp;
 
@@ -23,6 +26,41 @@ pub use concat::ConcatNet;
 pub use mlp::{LayerSpec, Mlp, MlpSpec, Mode};
 
 use crate::error::{Result, SiftError};
+
+/// The arithmetic of the matrix products (every other pass is f32 either way).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    /// f32 operands and sums.
+    #[default]
+    F32,
+    /// Mixed precision: operands rounded to bf16 (8 significant bits), products summed in f32, on
+    /// Intel AMX tiles; where the CPU has none ([`bf16_available`] false), the same as `F32`.
+    Bf16,
+}
+
+impl Precision {
+    /// What the products will really use on this machine.
+    pub fn effective(self) -> Precision {
+        if self == Precision::Bf16 && bf16_available() {
+            Precision::Bf16
+        } else {
+            Precision::F32
+        }
+    }
+}
+
+/// Whether this machine runs [`Precision::Bf16`] products (AMX tiles and the kernel's permission).
+pub fn bf16_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        amx::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 /// Anything with trainable parameters, for the optimiser.
 pub trait Params {

@@ -323,3 +323,68 @@ fn folding_batchnorm_keeps_the_eval_function() {
     let mut back = from_safetensors(&to_safetensors(&folded).unwrap()).unwrap();
     assert_eq!(back.forward(&probe, 5, Mode::Eval), &b[..]);
 }
+
+/// Parameter gradients of one training step of a network wide enough for the bf16 products
+/// (every product of its hidden layers has all dimensions >= 32).
+fn wide_gradients(precision: Precision) -> (Vec<f32>, Vec<f32>) {
+    let spec = MlpSpec::mlp(64, &[96, 64], 40, None);
+    let mut net = Mlp::new(&spec, 11);
+    net.set_precision(precision);
+    let batch = 128;
+    let x = data(batch * 64, 5);
+    let target = data(batch * 40, 6);
+    let (_, g) = loss_and_grad(&mut net, &x, batch, &Loss::Mse(target));
+    let out = net.forward(&x, batch, Mode::Train).to_vec();
+    net.backward(&g);
+    let grads = net
+        .params_and_grads()
+        .into_iter()
+        .flat_map(|(_, g)| g.to_vec())
+        .collect();
+    (out, grads)
+}
+
+fn relative_l2(a: &[f32], b: &[f32]) -> f64 {
+    let diff: f64 = a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum();
+    let norm: f64 = b.iter().map(|y| f64::from(*y).powi(2)).sum();
+    (diff / norm.max(1e-30)).sqrt()
+}
+
+#[test]
+fn bf16_products_give_the_f32_outputs_and_gradients_to_bf16_accuracy() {
+    let (out32, grad32) = wide_gradients(Precision::F32);
+    let (out16, grad16) = wide_gradients(Precision::Bf16);
+    if !bf16_available() {
+        eprintln!("SKIP: no AMX here, Bf16 runs as F32");
+        assert_eq!(grad16, grad32);
+        return;
+    }
+    // Operands rounded to 8 significant bits (relative 2^-9 = 0.2 %) through three layers.
+    let (e_out, e_grad) = (relative_l2(&out16, &out32), relative_l2(&grad16, &grad32));
+    assert!(e_out < 1e-2, "outputs differ by {e_out}");
+    assert!(e_grad < 3e-2, "gradients differ by {e_grad}");
+    // ...and they do differ: the products really ran in bf16.
+    assert!(e_grad > 1e-5, "gradients identical: bf16 path not taken");
+}
+
+#[test]
+fn a_seeded_bf16_training_run_is_bit_identical() {
+    let run = || {
+        let spec = MlpSpec::mlp(64, &[96, 64], 2, None);
+        let mut net = Mlp::new(&spec, 3);
+        net.set_precision(Precision::Bf16);
+        let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
+        let batch = 128;
+        let x = data(batch * 64, 1);
+        let labels: Vec<u8> = (0..batch).map(|i| u8::from(x[i * 64] > 0.0)).collect();
+        let mut g = vec![0.0; batch * 2];
+        for _ in 0..10 {
+            let out = net.forward(&x, batch, Mode::Train).to_vec();
+            softmax_cross_entropy(&out, &labels, 2, &mut g);
+            net.backward(&g);
+            adam.step(&mut net);
+        }
+        to_safetensors(&net).unwrap()
+    };
+    assert_eq!(run(), run());
+}
