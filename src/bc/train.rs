@@ -337,13 +337,27 @@ impl Trainer<'_> {
 }
 
 /// Trains a BC policy on `episodes` of `ds` (dataset indices). `cancel` is polled every step.
+/// The work runs on a thread of rayon's pool (see [`crate::nn::on_worker_thread`]).
 pub fn train(
     ds: &Dataset,
     episodes: &[usize],
     config: &BcConfig,
     provenance: serde_json::Value,
     cancel: &AtomicBool,
-    progress: &mut dyn FnMut(BcProgress<'_>),
+    progress: &mut (dyn FnMut(BcProgress<'_>) + Send),
+) -> Result<BcOutcome> {
+    crate::nn::on_worker_thread(|| {
+        train_on_pool(ds, episodes, config, provenance, cancel, progress)
+    })
+}
+
+fn train_on_pool(
+    ds: &Dataset,
+    episodes: &[usize],
+    config: &BcConfig,
+    provenance: serde_json::Value,
+    cancel: &AtomicBool,
+    progress: &mut (dyn FnMut(BcProgress<'_>) + Send),
 ) -> Result<BcOutcome> {
     crate::nn::flush_denormals();
     if let Some(&e) = episodes.iter().find(|&&e| e >= ds.n_episodes()) {

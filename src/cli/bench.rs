@@ -474,7 +474,7 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
             outln!("{}", serde_json::to_string(&report)?);
         }
         BenchCommand::Nn(args) => {
-            for report in bench_nn(args) {
+            for report in sift::nn::on_worker_thread(|| bench_nn(args)) {
                 outln!("{}", serde_json::to_string(&report)?);
             }
         }

@@ -433,12 +433,22 @@ fn train_member(
 }
 
 /// Runs the filter on `ds`. `cancel` is polled every training step; `progress` hears each turn
-/// and epoch.
+/// and epoch. The work runs on a thread of rayon's pool (see [`crate::nn::on_worker_thread`]);
+/// the caller waits.
 pub fn run(
     ds: &Dataset,
     config: &FilterConfig,
     cancel: &AtomicBool,
-    progress: &mut dyn FnMut(Progress),
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<FilterOutcome> {
+    crate::nn::on_worker_thread(|| run_on_pool(ds, config, cancel, progress))
+}
+
+fn run_on_pool(
+    ds: &Dataset,
+    config: &FilterConfig,
+    cancel: &AtomicBool,
+    progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<FilterOutcome> {
     crate::nn::flush_denormals();
     let stats = episode_stats(ds);

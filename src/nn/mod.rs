@@ -147,6 +147,16 @@ pub fn from_safetensors(bytes: &[u8]) -> Result<Mlp> {
 #[cfg(test)]
 mod tests;
 
+/// Runs `work` on a thread of rayon's pool and waits for it.
+///
+/// Why: a training loop makes dozens of parallel passes a step. Started from a thread outside the
+/// pool, each pass is handed to the pool while the caller sleeps, then the caller is woken: two
+/// context switches a pass (a fifth of a step on 2 cores). From a pool thread, the thread works on
+/// its own pass and the other workers steal from it.
+pub fn on_worker_thread<R: Send>(work: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| work())
+}
+
 /// Makes this thread and every rayon worker flush denormal floats to zero (x86-64 MXCSR FTZ and
 /// DAZ bits; a no-op elsewhere).
 ///
