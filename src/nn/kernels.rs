@@ -68,6 +68,113 @@ pub fn batchnorm_rows(
     }
 }
 
+/// [`affine_rows`] followed by a ReLU, in one pass.
+#[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
+pub fn affine_relu_rows(o: &mut [f32], x: &[f32], scale: &[f32], shift: &[f32], d: usize) {
+    for (orow, xrow) in o.chunks_exact_mut(d).zip(x.chunks_exact(d)) {
+        for (((o, x), s), t) in orow.iter_mut().zip(xrow).zip(scale).zip(shift) {
+            *o = (x * s + t).max(0.0);
+        }
+    }
+}
+
+/// [`batchnorm_rows`] followed by a ReLU, in one pass (`o` is the ReLU's output).
+#[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
+#[allow(clippy::too_many_arguments)]
+pub fn batchnorm_relu_rows(
+    o: &mut [f32],
+    h: &mut [f32],
+    x: &[f32],
+    mean: &[f32],
+    inv_std: &[f32],
+    gamma: &[f32],
+    beta: &[f32],
+    d: usize,
+) {
+    for ((orow, hrow), xrow) in o
+        .chunks_exact_mut(d)
+        .zip(h.chunks_exact_mut(d))
+        .zip(x.chunks_exact(d))
+    {
+        for (((((o, h), x), m), s), (g, b)) in orow
+            .iter_mut()
+            .zip(hrow.iter_mut())
+            .zip(xrow)
+            .zip(mean)
+            .zip(inv_std)
+            .zip(gamma.iter().zip(beta))
+        {
+            let v = (x - m) * s;
+            *h = v;
+            *o = (v * g + b).max(0.0);
+        }
+    }
+}
+
+/// [`add_batchnorm_grad_sums`] of the gradient masked by a following ReLU's output `out`.
+#[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
+pub fn add_batchnorm_relu_grad_sums(
+    sum_g: &mut [f32],
+    sum_gh: &mut [f32],
+    g: &[f32],
+    h: &[f32],
+    out: &[f32],
+    d: usize,
+) {
+    for ((grow, hrow), orow) in g
+        .chunks_exact(d)
+        .zip(h.chunks_exact(d))
+        .zip(out.chunks_exact(d))
+    {
+        for ((((sg, sgh), g), h), o) in sum_g
+            .iter_mut()
+            .zip(sum_gh.iter_mut())
+            .zip(grow)
+            .zip(hrow)
+            .zip(orow)
+        {
+            let g = if *o > 0.0 { *g } else { 0.0 };
+            *sg += g;
+            *sgh += g * h;
+        }
+    }
+}
+
+/// [`batchnorm_backward_rows`] of the gradient masked by a following ReLU's output `out`.
+#[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
+#[allow(clippy::too_many_arguments)]
+pub fn batchnorm_relu_backward_rows(
+    gi: &mut [f32],
+    g: &[f32],
+    h: &[f32],
+    out: &[f32],
+    k: &[f32],
+    n: f32,
+    sum_g: &[f32],
+    sum_gh: &[f32],
+    d: usize,
+) {
+    for (((girow, grow), hrow), orow) in gi
+        .chunks_exact_mut(d)
+        .zip(g.chunks_exact(d))
+        .zip(h.chunks_exact(d))
+        .zip(out.chunks_exact(d))
+    {
+        for ((((((gi, g), h), o), k), sg), sgh) in girow
+            .iter_mut()
+            .zip(grow)
+            .zip(hrow)
+            .zip(orow)
+            .zip(k)
+            .zip(sum_g)
+            .zip(sum_gh)
+        {
+            let g = if *o > 0.0 { *g } else { 0.0 };
+            *gi = k * (n * g - sg - h * sgh);
+        }
+    }
+}
+
 /// Column sums of rows of width `d`, added to `sum` (in row order).
 #[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
 pub fn add_column_sums(sum: &mut [f32], x: &[f32], d: usize) {

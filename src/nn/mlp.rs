@@ -236,6 +236,12 @@ impl Mlp {
         }
     }
 
+    /// Whether layer `i` is a BatchNorm and layer `i + 1` a ReLU (run as one fused pass).
+    fn relu_follows_batchnorm(&self, i: usize) -> bool {
+        matches!(self.layers.get(i), Some(Layer::BatchNorm { .. }))
+            && matches!(self.layers.get(i + 1), Some(Layer::Relu))
+    }
+
     /// Sets the arithmetic of the matrix products (f32 by default).
     pub fn set_precision(&mut self, precision: Precision) {
         self.precision = precision;
@@ -285,10 +291,15 @@ impl Mlp {
         self.batch = batch;
         let n_in = batch * self.widths[0];
         self.acts[0][..n_in].copy_from_slice(&x[..n_in]);
-        for i in 0..self.layers.len() {
+        let mut i = 0;
+        while i < self.layers.len() {
+            // A BatchNorm followed by a ReLU runs as one pass writing the ReLU's output; the
+            // BatchNorm's own output is not kept (its backward pass needs only xhat).
+            let fused = self.relu_follows_batchnorm(i);
+            let out_at = if fused { i + 2 } else { i + 1 };
             let (before, after) = self.acts.split_at_mut(i + 1);
             let input = &before[i][..batch * self.widths[i]];
-            let output = &mut after[0][..batch * self.widths[i + 1]];
+            let output = &mut after[out_at - i - 1][..batch * self.widths[out_at]];
             forward_layer(
                 &mut self.layers[i],
                 input,
@@ -296,7 +307,9 @@ impl Mlp {
                 batch,
                 mode,
                 self.precision,
+                fused,
             );
+            i = out_at;
         }
         let last = self.widths.len() - 1;
         &self.acts[last][..batch * self.widths[last]]
@@ -309,21 +322,28 @@ impl Mlp {
         let batch = self.batch;
         let out_len = batch * self.output_dim();
         self.grad_a[..out_len].copy_from_slice(&grad_output[..out_len]);
-        for i in (0..self.layers.len()).rev() {
-            let (w_in, w_out) = (self.widths[i], self.widths[i + 1]);
+        let mut end = self.layers.len();
+        while end > 0 {
+            // The fused pair: the BatchNorm's backward pass masks the gradient of the ReLU's
+            // output itself (same numbers as two passes, one pass less).
+            let fused = end >= 2 && self.relu_follows_batchnorm(end - 2);
+            let i = if fused { end - 2 } else { end - 1 };
+            let (w_in, w_out) = (self.widths[i], self.widths[end]);
             let g_out = &self.grad_a[..batch * w_out];
             let g_in = &mut self.grad_b[..batch * w_in];
             backward_layer(
                 &mut self.layers[i],
                 &self.acts[i][..batch * w_in],
-                &self.acts[i + 1][..batch * w_out],
+                &self.acts[end][..batch * w_out],
                 g_out,
                 g_in,
                 batch,
                 i == 0 && !self.input_grad,
                 self.precision,
+                fused,
             );
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
+            end = i;
         }
         &self.grad_a[..batch * self.widths[0]]
     }
@@ -500,10 +520,12 @@ fn column_sums_in_halves(g: &[f32], d: usize, sums: &mut [f32]) {
     }
 }
 
-/// BatchNorm's `sum_g` and `sum_gh` over the batch, in halves as [`column_sums_in_halves`].
+/// BatchNorm's `sum_g` and `sum_gh` over the batch, in halves as [`column_sums_in_halves`];
+/// with `relu_out`, `g` counts only where that ReLU output is positive.
 fn batchnorm_grad_sums_in_halves(
     g: &[f32],
     h: &[f32],
+    relu_out: Option<&[f32]>,
     d: usize,
     sum_g: &mut [f32],
     sum_gh: &mut [f32],
@@ -512,17 +534,20 @@ fn batchnorm_grad_sums_in_halves(
     let (mut second_g, mut second_gh) = (vec![0.0f32; d], vec![0.0f32; d]);
     sum_g.fill(0.0);
     sum_gh.fill(0.0);
+    let part = |sg: &mut [f32], sgh: &mut [f32], range: std::ops::Range<usize>| match relu_out {
+        Some(o) => kernels::add_batchnorm_relu_grad_sums(
+            sg,
+            sgh,
+            &g[range.clone()],
+            &h[range.clone()],
+            &o[range],
+            d,
+        ),
+        None => kernels::add_batchnorm_grad_sums(sg, sgh, &g[range.clone()], &h[range], d),
+    };
     rayon::join(
-        || kernels::add_batchnorm_grad_sums(sum_g, sum_gh, &g[..half], &h[..half], d),
-        || {
-            kernels::add_batchnorm_grad_sums(
-                &mut second_g,
-                &mut second_gh,
-                &g[half..],
-                &h[half..],
-                d,
-            )
-        },
+        || part(sum_g, sum_gh, 0..half),
+        || part(&mut second_g, &mut second_gh, half..g.len()),
     );
     for (s, t) in sum_g.iter_mut().zip(&second_g) {
         *s += t;
@@ -567,6 +592,7 @@ fn forward_layer(
     batch: usize,
     mode: Mode,
     precision: Precision,
+    relu_after: bool,
 ) {
     use rayon::prelude::*;
     match layer {
@@ -608,7 +634,13 @@ fn forward_layer(
                     output
                         .par_chunks_mut(ROWS_PER_TASK * d)
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
-                        .for_each(|(o, x)| kernels::affine_rows(o, x, &scale, &shift, d));
+                        .for_each(|(o, x)| {
+                            if relu_after {
+                                kernels::affine_relu_rows(o, x, &scale, &shift, d)
+                            } else {
+                                kernels::affine_rows(o, x, &scale, &shift, d)
+                            }
+                        });
                 }
                 Mode::Train => {
                     let (mean, var) = column_moments(input, d);
@@ -632,7 +664,13 @@ fn forward_layer(
                         .zip(xhat.par_chunks_mut(ROWS_PER_TASK * d))
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
                         .for_each(|((o, h), x)| {
-                            kernels::batchnorm_rows(o, h, x, &mean, inv_std, gamma, beta, d)
+                            if relu_after {
+                                kernels::batchnorm_relu_rows(
+                                    o, h, x, &mean, inv_std, gamma, beta, d,
+                                )
+                            } else {
+                                kernels::batchnorm_rows(o, h, x, &mean, inv_std, gamma, beta, d)
+                            }
                         });
                 }
             }
@@ -662,6 +700,7 @@ fn backward_layer(
     batch: usize,
     skip_input_grad: bool,
     precision: Precision,
+    relu_after: bool,
 ) {
     match layer {
         Layer::Linear {
@@ -705,7 +744,10 @@ fn backward_layer(
         } => {
             use rayon::prelude::*;
             let d = *dim;
-            batchnorm_grad_sums_in_halves(g_out, xhat, d, grad_beta, grad_gamma);
+            // With a ReLU after it, `g_out` is the gradient of the ReLU's output and `output`
+            // that output: the gradient is masked where the ReLU was off.
+            let relu_out = relu_after.then_some(output);
+            batchnorm_grad_sums_in_halves(g_out, xhat, relu_out, d, grad_beta, grad_gamma);
             // dx = gamma * inv_std / N * (N g - sum(g) - xhat * sum(g * xhat))
             let n = batch as f32;
             let k: Vec<f32> = gamma
@@ -714,12 +756,23 @@ fn backward_layer(
                 .map(|(g, s)| g * s / n)
                 .collect();
             let (sum_g, sum_gh) = (&*grad_beta, &*grad_gamma);
-            g_in.par_chunks_mut(ROWS_PER_TASK * d)
-                .zip(g_out.par_chunks(ROWS_PER_TASK * d))
-                .zip(xhat.par_chunks(ROWS_PER_TASK * d))
-                .for_each(|((gi, g), h)| {
-                    kernels::batchnorm_backward_rows(gi, g, h, &k, n, sum_g, sum_gh, d)
-                });
+            let rows = ROWS_PER_TASK * d;
+            match relu_out {
+                Some(o) => g_in
+                    .par_chunks_mut(rows)
+                    .zip(g_out.par_chunks(rows))
+                    .zip(xhat.par_chunks(rows).zip(o.par_chunks(rows)))
+                    .for_each(|((gi, g), (h, o))| {
+                        kernels::batchnorm_relu_backward_rows(gi, g, h, o, &k, n, sum_g, sum_gh, d)
+                    }),
+                None => g_in
+                    .par_chunks_mut(rows)
+                    .zip(g_out.par_chunks(rows))
+                    .zip(xhat.par_chunks(rows))
+                    .for_each(|((gi, g), h)| {
+                        kernels::batchnorm_backward_rows(gi, g, h, &k, n, sum_g, sum_gh, d)
+                    }),
+            }
         }
         Layer::Relu => {
             use rayon::prelude::*;
