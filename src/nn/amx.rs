@@ -99,37 +99,71 @@ pub(crate) fn matmul_bf16(
 ) {
     debug_assert!(available());
     assert!(c.len() == m * n && a.len() == m * k && b.len() == k * n);
+    // A rayon worker waiting inside the packing below may steal the product of another network
+    // (another training on the pool) and come back here: it then packs into buffers of its own.
+    PACKED.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buffers) => {
+            let (packed_a, packed_b) = &mut *buffers;
+            pack_and_multiply(c, a, a_t, b, b_t, (m, n, k), accumulate, packed_a, packed_b);
+        }
+        Err(_) => {
+            let (mut packed_a, mut packed_b) = (Vec::new(), Vec::new());
+            pack_and_multiply(
+                c,
+                a,
+                a_t,
+                b,
+                b_t,
+                (m, n, k),
+                accumulate,
+                &mut packed_a,
+                &mut packed_b,
+            );
+        }
+    });
+}
+
+#[allow(clippy::too_many_arguments)]
+fn pack_and_multiply(
+    c: &mut [f32],
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+    (m, n, k): (usize, usize, usize),
+    accumulate: bool,
+    packed_a: &mut Vec<u16>,
+    packed_b: &mut Vec<u16>,
+) {
     let (mp, np, kp) = (
         m.div_ceil(32) * 32,
         n.div_ceil(32) * 32,
         k.div_ceil(32) * 32,
     );
-    PACKED.with_borrow_mut(|(packed_a, packed_b)| {
-        if packed_a.len() < mp * kp {
-            packed_a.resize(mp * kp, 0);
-        }
-        if packed_b.len() < np * kp {
-            packed_b.resize(np * kp, 0);
-        }
-        let (packed_a, packed_b) = (&mut packed_a[..mp * kp], &mut packed_b[..np * kp]);
-        rayon::join(
-            || {
-                packed_a
-                    .par_chunks_mut(32 * kp)
-                    .enumerate()
-                    // SAFETY: `available` saw AVX-512 F/BW/BF16; the chunk is 32 padded rows.
-                    .for_each(|(ib, rows)| unsafe { pack_a_rows(a, a_t, m, k, kp, ib * 32, rows) })
-            },
-            || {
-                packed_b
-                    .par_chunks_mut(16 * kp)
-                    .enumerate()
-                    // SAFETY: as above; the chunk is one 16-column block.
-                    .for_each(|(nb, block)| unsafe { pack_b_block(b, b_t, k, n, kp, nb, block) })
-            },
-        );
-        multiply(c, packed_a, packed_b, m, n, kp, accumulate);
-    });
+    if packed_a.len() < mp * kp {
+        packed_a.resize(mp * kp, 0);
+    }
+    if packed_b.len() < np * kp {
+        packed_b.resize(np * kp, 0);
+    }
+    let (packed_a, packed_b) = (&mut packed_a[..mp * kp], &mut packed_b[..np * kp]);
+    rayon::join(
+        || {
+            packed_a
+                .par_chunks_mut(32 * kp)
+                .enumerate()
+                // SAFETY: `available` saw AVX-512 F/BW/BF16; the chunk is 32 padded rows.
+                .for_each(|(ib, rows)| unsafe { pack_a_rows(a, a_t, m, k, kp, ib * 32, rows) })
+        },
+        || {
+            packed_b
+                .par_chunks_mut(16 * kp)
+                .enumerate()
+                // SAFETY: as above; the chunk is one 16-column block.
+                .for_each(|(nb, block)| unsafe { pack_b_block(b, b_t, k, n, kp, nb, block) })
+        },
+    );
+    multiply(c, packed_a, packed_b, m, n, kp, accumulate);
 }
 
 /// The output as raw address, for tasks that write disjoint 32 x 32 blocks of it.

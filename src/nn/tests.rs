@@ -367,9 +367,8 @@ fn bf16_products_give_the_f32_outputs_and_gradients_to_bf16_accuracy() {
     assert!(e_grad > 1e-5, "gradients identical: bf16 path not taken");
 }
 
-#[test]
-fn a_seeded_bf16_training_run_is_bit_identical() {
-    let run = || {
+fn bf16_run() -> Vec<u8> {
+    {
         let spec = MlpSpec::mlp(64, &[96, 64], 2, None);
         let mut net = Mlp::new(&spec, 3);
         net.set_precision(Precision::Bf16);
@@ -385,6 +384,34 @@ fn a_seeded_bf16_training_run_is_bit_identical() {
             adam.step(&mut net);
         }
         to_safetensors(&net).unwrap()
-    };
-    assert_eq!(run(), run());
+    }
+}
+
+#[test]
+fn a_seeded_bf16_training_run_is_bit_identical() {
+    assert_eq!(bf16_run(), bf16_run());
+}
+
+#[test]
+fn trainings_side_by_side_on_the_pool_give_the_same_weights() {
+    // Pool workers waiting in one network's product steal another's (the app trains a filter
+    // while a BC job runs): each must still get its own packing buffers and the same numbers.
+    let alone = on_worker_thread(bf16_run);
+    let together: Vec<Vec<u8>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..8)
+            .map(|_| {
+                s.spawn(|| {
+                    (0..3)
+                        .map(|_| on_worker_thread(bf16_run))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    assert_eq!(together.len(), 24);
+    assert!(together.iter().all(|w| *w == alone));
 }
