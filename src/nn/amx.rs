@@ -459,23 +459,8 @@ unsafe fn pack_b_block(
 
 #[cfg(test)]
 mod tests {
+    use super::super::gemm::tests::naive_f64 as naive;
     use super::*;
-
-    fn naive(a: &[f32], a_t: bool, b: &[f32], b_t: bool, m: usize, n: usize, k: usize) -> Vec<f64> {
-        let mut c = vec![0.0; m * n];
-        for i in 0..m {
-            for j in 0..n {
-                let mut s = 0.0f64;
-                for p in 0..k {
-                    let x = if a_t { a[p * m + i] } else { a[i * k + p] };
-                    let y = if b_t { b[j * k + p] } else { b[p * n + j] };
-                    s += f64::from(x) * f64::from(y);
-                }
-                c[i * n + j] = s;
-            }
-        }
-        c
-    }
 
     fn bf16_round(x: f32) -> f64 {
         let bits = x.to_bits();

@@ -98,10 +98,19 @@ pub fn matmul(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn naive(a: &[f32], a_t: bool, b: &[f32], b_t: bool, m: usize, n: usize, k: usize) -> Vec<f32> {
+    /// The product in f64, `a'` and `b'` as in [`matmul`].
+    pub(crate) fn naive_f64(
+        a: &[f32],
+        a_t: bool,
+        b: &[f32],
+        b_t: bool,
+        m: usize,
+        n: usize,
+        k: usize,
+    ) -> Vec<f64> {
         let mut c = vec![0.0; m * n];
         for i in 0..m {
             for j in 0..n {
@@ -111,10 +120,17 @@ mod tests {
                     let y = if b_t { b[j * k + p] } else { b[p * n + j] };
                     s += f64::from(x) * f64::from(y);
                 }
-                c[i * n + j] = s as f32;
+                c[i * n + j] = s;
             }
         }
         c
+    }
+
+    fn naive(a: &[f32], a_t: bool, b: &[f32], b_t: bool, m: usize, n: usize, k: usize) -> Vec<f32> {
+        naive_f64(a, a_t, b, b_t, m, n, k)
+            .into_iter()
+            .map(|v| v as f32)
+            .collect()
     }
 
     #[test]

@@ -24,21 +24,29 @@ pub fn relu_backward(gi: &mut [f32], g: &[f32], out: &[f32]) {
     }
 }
 
-/// Rows of width `d`: `o = x * scale + shift` per column (BatchNorm in eval mode).
+/// Rows of width `d`: `o = x * scale + shift` per column (BatchNorm in eval mode), then a ReLU
+/// with `RELU`.
 #[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-pub fn affine_rows(o: &mut [f32], x: &[f32], scale: &[f32], shift: &[f32], d: usize) {
+pub fn affine_rows<const RELU: bool>(
+    o: &mut [f32],
+    x: &[f32],
+    scale: &[f32],
+    shift: &[f32],
+    d: usize,
+) {
     for (orow, xrow) in o.chunks_exact_mut(d).zip(x.chunks_exact(d)) {
         for (((o, x), s), t) in orow.iter_mut().zip(xrow).zip(scale).zip(shift) {
-            *o = x * s + t;
+            let v = x * s + t;
+            *o = if RELU { v.max(0.0) } else { v };
         }
     }
 }
 
 /// Rows of width `d`, BatchNorm in training mode: `h = (x - mean) * inv_std`, `o = h * gamma +
-/// beta`, optionally followed by a ReLU on `o` (the fused BatchNorm + ReLU of the networks).
+/// beta`, then with `RELU` a ReLU on `o` (the fused BatchNorm + ReLU of the networks).
 #[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
 #[allow(clippy::too_many_arguments)]
-pub fn batchnorm_rows(
+pub fn batchnorm_rows<const RELU: bool>(
     o: &mut [f32],
     h: &mut [f32],
     x: &[f32],
@@ -63,50 +71,8 @@ pub fn batchnorm_rows(
         {
             let v = (x - m) * s;
             *h = v;
-            *o = v * g + b;
-        }
-    }
-}
-
-/// [`affine_rows`] followed by a ReLU, in one pass.
-#[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-pub fn affine_relu_rows(o: &mut [f32], x: &[f32], scale: &[f32], shift: &[f32], d: usize) {
-    for (orow, xrow) in o.chunks_exact_mut(d).zip(x.chunks_exact(d)) {
-        for (((o, x), s), t) in orow.iter_mut().zip(xrow).zip(scale).zip(shift) {
-            *o = (x * s + t).max(0.0);
-        }
-    }
-}
-
-/// [`batchnorm_rows`] followed by a ReLU, in one pass (`o` is the ReLU's output).
-#[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-#[allow(clippy::too_many_arguments)]
-pub fn batchnorm_relu_rows(
-    o: &mut [f32],
-    h: &mut [f32],
-    x: &[f32],
-    mean: &[f32],
-    inv_std: &[f32],
-    gamma: &[f32],
-    beta: &[f32],
-    d: usize,
-) {
-    for ((orow, hrow), xrow) in o
-        .chunks_exact_mut(d)
-        .zip(h.chunks_exact_mut(d))
-        .zip(x.chunks_exact(d))
-    {
-        for (((((o, h), x), m), s), (g, b)) in orow
-            .iter_mut()
-            .zip(hrow.iter_mut())
-            .zip(xrow)
-            .zip(mean)
-            .zip(inv_std)
-            .zip(gamma.iter().zip(beta))
-        {
-            let v = (x - m) * s;
-            *h = v;
-            *o = (v * g + b).max(0.0);
+            let y = v * g + b;
+            *o = if RELU { y.max(0.0) } else { y };
         }
     }
 }

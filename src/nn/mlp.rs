@@ -636,9 +636,9 @@ fn forward_layer(
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
                         .for_each(|(o, x)| {
                             if relu_after {
-                                kernels::affine_relu_rows(o, x, &scale, &shift, d)
+                                kernels::affine_rows::<true>(o, x, &scale, &shift, d)
                             } else {
-                                kernels::affine_rows(o, x, &scale, &shift, d)
+                                kernels::affine_rows::<false>(o, x, &scale, &shift, d)
                             }
                         });
                 }
@@ -665,11 +665,13 @@ fn forward_layer(
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
                         .for_each(|((o, h), x)| {
                             if relu_after {
-                                kernels::batchnorm_relu_rows(
+                                kernels::batchnorm_rows::<true>(
                                     o, h, x, &mean, inv_std, gamma, beta, d,
                                 )
                             } else {
-                                kernels::batchnorm_rows(o, h, x, &mean, inv_std, gamma, beta, d)
+                                kernels::batchnorm_rows::<false>(
+                                    o, h, x, &mean, inv_std, gamma, beta, d,
+                                )
                             }
                         });
                 }

@@ -166,14 +166,26 @@ fn eval_mode_uses_running_statistics() {
 }
 
 fn train_a_few_steps(seed: u64) -> Vec<u8> {
-    let spec = MlpSpec::mlp(11, &[32, 16], 2, None);
+    train_steps(seed, 11, &[32, 16], 64, 20, Precision::F32)
+}
+
+/// The weights after `steps` Adam steps of a classifier `input`-`hidden`-2 on fixed data.
+fn train_steps(
+    seed: u64,
+    input: usize,
+    hidden: &[usize],
+    batch: usize,
+    steps: usize,
+    precision: Precision,
+) -> Vec<u8> {
+    let spec = MlpSpec::mlp(input, hidden, 2, None);
     let mut net = Mlp::new(&spec, seed);
+    net.set_precision(precision);
     let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
-    let batch = 64;
-    let x = data(batch * 11, 1);
-    let labels: Vec<u8> = (0..batch).map(|i| u8::from(x[i * 11] > 0.0)).collect();
+    let x = data(batch * input, 1);
+    let labels: Vec<u8> = (0..batch).map(|i| u8::from(x[i * input] > 0.0)).collect();
     let mut g = vec![0.0; batch * 2];
-    for _ in 0..20 {
+    for _ in 0..steps {
         let out = net.forward(&x, batch, Mode::Train).to_vec();
         softmax_cross_entropy(&out, &labels, 2, &mut g);
         net.backward(&g);
@@ -367,24 +379,9 @@ fn bf16_products_give_the_f32_outputs_and_gradients_to_bf16_accuracy() {
     assert!(e_grad > 1e-5, "gradients identical: bf16 path not taken");
 }
 
+/// A run wide enough for the bf16 products (all dimensions >= 32).
 fn bf16_run() -> Vec<u8> {
-    {
-        let spec = MlpSpec::mlp(64, &[96, 64], 2, None);
-        let mut net = Mlp::new(&spec, 3);
-        net.set_precision(Precision::Bf16);
-        let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
-        let batch = 128;
-        let x = data(batch * 64, 1);
-        let labels: Vec<u8> = (0..batch).map(|i| u8::from(x[i * 64] > 0.0)).collect();
-        let mut g = vec![0.0; batch * 2];
-        for _ in 0..10 {
-            let out = net.forward(&x, batch, Mode::Train).to_vec();
-            softmax_cross_entropy(&out, &labels, 2, &mut g);
-            net.backward(&g);
-            adam.step(&mut net);
-        }
-        to_safetensors(&net).unwrap()
-    }
+    train_steps(3, 64, &[96, 64], 128, 10, Precision::Bf16)
 }
 
 #[test]
