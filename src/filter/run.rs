@@ -338,8 +338,6 @@ fn train_member(
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut net = classifier(d, config, seed);
     let mut adam = Adam::new(AdamConfig::new(config.lr, config.weight_decay), &mut net);
-    let mut x = vec![0.0f32; batch * d];
-    let mut a = vec![0.0f32; batch * ACTION_DIM];
     let mut labels = vec![0u8; batch];
     labels[..half].fill(1);
     let mut grad = vec![0.0f32; batch * 2];
@@ -348,85 +346,108 @@ fn train_member(
         .len()
         .div_ceil(half)
         .max(config.min_steps_per_turn.div_ceil(epochs));
+    let total_steps = epochs * steps_per_epoch;
     let mut order = pos_rows.to_vec();
-    let mut last_loss = 0.0;
-    for epoch in 0..epochs {
-        order.shuffle(&mut rng);
-        let mut epoch_loss = 0.0;
-        for step in 0..steps_per_epoch {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(SiftError::Cancelled);
+    // Fills the batch of step `s` (shuffling the positives first at an epoch's start). Called for
+    // s = 0, 1, 2, ... in order, so the random stream is the same whatever runs beside it.
+    let mut assemble = |s: usize, x: &mut [f32], a: &mut [f32]| {
+        let step = s % steps_per_epoch;
+        if step == 0 {
+            order.shuffle(&mut rng);
+        }
+        for i in 0..half {
+            let r = order[(step * half + i) % order.len()] as usize;
+            x[i * d..(i + 1) * d].copy_from_slice(ds.obs_row(r));
+            a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
+        }
+        for i in half..batch {
+            let mut pick = rng.random_range(0.0..total_weight);
+            let mut kind = 0;
+            while kind < 4 && pick >= kinds[kind] {
+                pick -= kinds[kind];
+                kind += 1;
             }
-            for i in 0..half {
-                let r = order[(step * half + i) % order.len()] as usize;
-                x[i * d..(i + 1) * d].copy_from_slice(ds.obs_row(r));
-                a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
+            if (kind == 3 && other_rows.is_empty()) || (kind == 4 && neg_rows.is_empty()) {
+                kind = 0;
             }
-            for i in half..batch {
-                let mut pick = rng.random_range(0.0..total_weight);
-                let mut kind = 0;
-                while kind < 4 && pick >= kinds[kind] {
-                    pick -= kinds[kind];
-                    kind += 1;
+            let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
+            let xs = &mut x[i * d..(i + 1) * d];
+            let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+            let random_state = kind == 1 || kind == 2;
+            if random_state {
+                for ((v, lo), hi) in xs.iter_mut().zip(low).zip(high) {
+                    *v = rng.random_range(*lo..=*hi);
                 }
-                if (kind == 3 && other_rows.is_empty()) || (kind == 4 && neg_rows.is_empty()) {
-                    kind = 0;
+            } else {
+                xs.copy_from_slice(ds.obs_row(pos));
+            }
+            match kind {
+                1 => ar.copy_from_slice(ds.action_row(pos)),
+                4 => {
+                    let neg = neg_rows[rng.random_range(0..neg_rows.len())] as usize;
+                    xs.copy_from_slice(ds.obs_row(neg));
+                    ar.copy_from_slice(ds.action_row(neg));
                 }
-                let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
-                let xs = &mut x[i * d..(i + 1) * d];
-                let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
-                let random_state = kind == 1 || kind == 2;
-                if random_state {
-                    for ((v, lo), hi) in xs.iter_mut().zip(low).zip(high) {
-                        *v = rng.random_range(*lo..=*hi);
-                    }
-                } else {
-                    xs.copy_from_slice(ds.obs_row(pos));
-                }
-                match kind {
-                    1 => ar.copy_from_slice(ds.action_row(pos)),
-                    4 => {
-                        let neg = neg_rows[rng.random_range(0..neg_rows.len())] as usize;
-                        xs.copy_from_slice(ds.obs_row(neg));
-                        ar.copy_from_slice(ds.action_row(neg));
-                    }
-                    3 => {
-                        let true_action = ds.action_row(pos);
-                        let mut best = -1.0f32;
-                        for _ in 0..16 {
-                            let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
-                            let dist =
-                                crate::trifinger::reward::distance(ds.action_row(o), true_action);
-                            if dist > best {
-                                best = dist;
-                                ar.copy_from_slice(ds.action_row(o));
-                            }
-                            if dist >= config.min_action_distance {
-                                break;
-                            }
+                3 => {
+                    let true_action = ds.action_row(pos);
+                    let mut best = -1.0f32;
+                    for _ in 0..16 {
+                        let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
+                        let dist =
+                            crate::trifinger::reward::distance(ds.action_row(o), true_action);
+                        if dist > best {
+                            best = dist;
+                            ar.copy_from_slice(ds.action_row(o));
+                        }
+                        if dist >= config.min_action_distance {
+                            break;
                         }
                     }
-                    _ => far_random_action(
-                        &mut rng,
-                        ds.action_row(pos),
-                        config.min_action_distance,
-                        ar,
-                    ),
+                }
+                _ => {
+                    far_random_action(&mut rng, ds.action_row(pos), config.min_action_distance, ar)
                 }
             }
-            let out = net.forward(&x, &a, batch, Mode::Train);
-            let l = loss::softmax_cross_entropy(out, &labels, 2, &mut grad);
-            net.backward(&grad);
-            adam.step(&mut net);
-            epoch_loss += f64::from(l);
         }
-        last_loss = epoch_loss / steps_per_epoch.max(1) as f64;
-        progress(Progress::Epoch {
-            turn,
-            epoch,
-            epochs,
-            loss: last_loss,
-        });
+    };
+    // Two batch buffers: the next batch is assembled (serial work) while the current step trains
+    // on the pool, so the second core does not idle through the assembly.
+    let (mut x, mut a) = (vec![0.0f32; batch * d], vec![0.0f32; batch * ACTION_DIM]);
+    let (mut next_x, mut next_a) = (x.clone(), a.clone());
+    assemble(0, &mut x, &mut a);
+    let mut last_loss = 0.0;
+    let mut epoch_loss = 0.0;
+    for s in 0..total_steps {
+        if cancel.load(Ordering::Relaxed) {
+            return Err(SiftError::Cancelled);
+        }
+        let (l, ()) = rayon::join(
+            || {
+                let out = net.forward(&x, &a, batch, Mode::Train);
+                let l = loss::softmax_cross_entropy(out, &labels, 2, &mut grad);
+                net.backward(&grad);
+                adam.step(&mut net);
+                l
+            },
+            || {
+                if s + 1 < total_steps {
+                    assemble(s + 1, &mut next_x, &mut next_a);
+                }
+            },
+        );
+        std::mem::swap(&mut x, &mut next_x);
+        std::mem::swap(&mut a, &mut next_a);
+        epoch_loss += f64::from(l);
+        if (s + 1) % steps_per_epoch == 0 {
+            last_loss = epoch_loss / steps_per_epoch as f64;
+            epoch_loss = 0.0;
+            progress(Progress::Epoch {
+                turn,
+                epoch: s / steps_per_epoch,
+                epochs,
+                loss: last_loss,
+            });
+        }
     }
     let p = score_transitions(&mut net, ds);
     Ok((p, last_loss))
