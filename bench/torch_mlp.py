@@ -46,6 +46,12 @@ class Classifier(nn.Module):
     def forward(self, x, a):
         return self.predictor(torch.cat([self.encoder(x), a], dim=1))
 
+    def forward_paired(self, x_half, a):
+        """The filter's default batch: the negatives keep their positive's state, so the encoder
+        runs on the distinct half and its output is repeated (as `ConcatNet::forward_tiled`)."""
+        e = self.encoder(x_half)
+        return self.predictor(torch.cat([e.repeat(2, 1), a], dim=1))
+
 
 def rate(seconds, step):
     for _ in range(3):
@@ -81,7 +87,7 @@ def main():
     def report(name, train, infer, macs):
         print(json.dumps({
             "net": name, "batch": b, "train_steps_per_s": train, "train_samples_per_s": train * b,
-            "infer_samples_per_s": infer * b, "forward_macs_per_sample": macs,
+            "infer_samples_per_s": None if infer is None else infer * b, "forward_macs_per_sample": macs,
             "threads": torch.get_num_threads(), "torch": torch.__version__, "precision": args.precision,
         }), flush=True)
 
@@ -103,6 +109,21 @@ def main():
         infer = rate(args.seconds, lambda: net(x, a))
     macs = sum(m.in_features * m.out_features for m in net.modules() if isinstance(m, nn.Linear))
     report("classifier", train, infer, macs)
+
+    net = Classifier(d)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3, weight_decay=3e-3)
+    x_half = x[: b // 2]
+
+    def paired_step():
+        opt.zero_grad(set_to_none=True)
+        with autocast():
+            loss = ce(net.forward_paired(x_half, a), labels)
+        loss.backward()
+        opt.step()
+
+    net.train()
+    train = rate(args.seconds, paired_step)
+    report("classifier-paired", train, None, macs)
 
     for name, spec, out in (("bc", mlp(d, [512, 512, 256, 128], 9, 0.397), 9),
                             ("mlp-139-256-256-1", mlp(d, [256, 256], 1), 1)):

@@ -461,11 +461,18 @@ fn train_on_pool(
             }
             pos += b;
             let d = ds.obs_dim();
-            let out = t.net.forward(&t.batch_obs[..b * d], b, Mode::Train);
-            let l = loss::mse(
-                out,
-                &t.batch_act[..b * ACTION_DIM],
-                &mut t.grad[..b * ACTION_DIM],
+            let (net, obs, act, grad) = (&mut t.net, &t.batch_obs, &t.batch_act, &mut t.grad);
+            let l = crate::nn::step_with_helpers(
+                || {
+                    let out = net.forward(&obs[..b * d], b, Mode::Train);
+                    let l = loss::mse(out, &act[..b * ACTION_DIM], &mut grad[..b * ACTION_DIM]);
+                    if l.is_finite() {
+                        net.backward(&grad[..b * ACTION_DIM]);
+                        adam.step(net);
+                    }
+                    l
+                },
+                || {},
             );
             if !l.is_finite() {
                 return Err(SiftError::InvalidArgument(format!(
@@ -473,8 +480,6 @@ fn train_on_pool(
                     phase.name()
                 )));
             }
-            t.net.backward(&t.grad[..b * ACTION_DIM]);
-            adam.step(&mut t.net);
             global_step += 1;
             loss_sum += f64::from(l);
             loss_n += 1;

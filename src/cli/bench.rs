@@ -184,7 +184,8 @@ struct NnReport {
     batch: usize,
     train_steps_per_s: f64,
     train_samples_per_s: f64,
-    infer_samples_per_s: f64,
+    /// None where inference is another row's (the paired classifier scores unpaired).
+    infer_samples_per_s: Option<f64>,
     forward_macs_per_sample: usize,
     threads: usize,
 }
@@ -229,10 +230,16 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
     let mut g = vec![0.0; b * 2];
     let train = rate(args.seconds, || {
-        let out = net.forward(&x, &side, b, Mode::Train).to_vec();
-        loss::softmax_cross_entropy(&out, &labels, 2, &mut g);
-        net.backward(&g);
-        adam.step(&mut net);
+        // As the training loops run a step (nn::step_with_helpers).
+        sift::nn::step_with_helpers(
+            || {
+                let out = net.forward(&x, &side, b, Mode::Train).to_vec();
+                loss::softmax_cross_entropy(&out, &labels, 2, &mut g);
+                net.backward(&g);
+                adam.step(&mut net);
+            },
+            || {},
+        );
     });
     let infer = rate(args.seconds, || {
         net.forward(&x, &side, b, Mode::Eval);
@@ -243,7 +250,39 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
         batch: b,
         train_steps_per_s: train,
         train_samples_per_s: train * b as f64,
-        infer_samples_per_s: infer * b as f64,
+        infer_samples_per_s: Some(infer * b as f64),
+        forward_macs_per_sample: net.forward_macs(),
+        threads,
+    });
+
+    // The same classifier as the filter trains it by default: the negatives keep their
+    // positive's state, so the encoder runs on the b / 2 distinct states of the batch.
+    let mut net = ConcatNet::new(&encoder, 9, &predictor, 0);
+    net.set_precision(precision);
+    let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
+    let half = (b / 2).max(1);
+    let train = rate(args.seconds, || {
+        // As the training loops run a step (nn::step_with_helpers).
+        sift::nn::step_with_helpers(
+            || {
+                let out = net
+                    .forward_tiled(&x[..half * d], half, &side, 2 * half, Mode::Train)
+                    .to_vec();
+                let g = &mut g[..4 * half];
+                loss::softmax_cross_entropy(&out, &labels[..2 * half], 2, g);
+                net.backward(g);
+                adam.step(&mut net);
+            },
+            || {},
+        );
+    });
+    reports.push(NnReport {
+        net: "classifier-paired",
+        precision,
+        batch: 2 * half,
+        train_steps_per_s: train,
+        train_samples_per_s: train * (2 * half) as f64,
+        infer_samples_per_s: None,
         forward_macs_per_sample: net.forward_macs(),
         threads,
     });
@@ -260,10 +299,16 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
         let mut adam = Adam::new(AdamConfig::new(1e-3, 0.0), &mut net);
         let mut g = vec![0.0; b * out_dim];
         let train = rate(args.seconds, || {
-            let out = net.forward(&x, b, Mode::Train).to_vec();
-            loss::mse(&out, t, &mut g);
-            net.backward(&g);
-            adam.step(&mut net);
+            // As the training loops run a step (nn::step_with_helpers).
+            sift::nn::step_with_helpers(
+                || {
+                    let out = net.forward(&x, b, Mode::Train).to_vec();
+                    loss::mse(&out, t, &mut g);
+                    net.backward(&g);
+                    adam.step(&mut net);
+                },
+                || {},
+            );
         });
         let infer = rate(args.seconds, || {
             net.forward(&x, b, Mode::Eval);
@@ -274,7 +319,7 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
             batch: b,
             train_steps_per_s: train,
             train_samples_per_s: train * b as f64,
-            infer_samples_per_s: infer * b as f64,
+            infer_samples_per_s: Some(infer * b as f64),
             forward_macs_per_sample: spec.forward_macs(),
             threads,
         });
@@ -401,6 +446,13 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
             )
             .with_context(|| format!("tiling {} to {}", args.src.display(), args.out.display()))?;
             let seconds = t0.elapsed().as_secs_f64();
+            // The source's labels, repeated like its episodes, so that `sift filter` on the
+            // tiled file prints its confusion matrices.
+            if let Some(labels) = super::labels_for(&args.src, None)? {
+                let sources = tiled.source_episodes();
+                let lens: Vec<usize> = sources.iter().map(|&e| src.episodes()[e].len).collect();
+                super::write_labels_beside(&labels, &args.out, sources, &lens, args.force)?;
+            }
             let n = tiled.n_rows();
             let raw_bytes = n * (src.obs_dim() + 9 + 1) * 4 + n;
             let report = TileReport {

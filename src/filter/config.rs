@@ -73,6 +73,8 @@ impl NegativeMix {
     }
 
     /// The winners' kinds: a positive state with a far random action or a far other action.
+    /// With only these kinds, negative `i` of a batch takes the state of its positive `i` (a
+    /// contrastive pair), and the state encoder runs once per pair.
     pub fn winners() -> Self {
         NegativeMix {
             positive_state_random_action: 1.0,

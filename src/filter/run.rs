@@ -176,6 +176,31 @@ fn far_random_action(
     }
 }
 
+/// The action of a random not-positive transition at least `min_distance` from the action of
+/// row `pos` (a few tries, then the farthest found).
+fn far_other_action(
+    rng: &mut ChaCha8Rng,
+    ds: &Dataset,
+    other_rows: &[u32],
+    pos: usize,
+    min_distance: f32,
+    out: &mut [f32],
+) {
+    let true_action = ds.action_row(pos);
+    let mut best = -1.0f32;
+    for _ in 0..16 {
+        let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
+        let dist = crate::trifinger::reward::distance(ds.action_row(o), true_action);
+        if dist > best {
+            best = dist;
+            out.copy_from_slice(ds.action_row(o));
+        }
+        if dist >= min_distance {
+            return;
+        }
+    }
+}
+
 /// Builds the classifier for this dataset and config.
 fn classifier(obs_dim: usize, config: &FilterConfig, seed: u64) -> ConcatNet {
     let (hidden, encoding) = match config.encoder.split_last() {
@@ -189,24 +214,40 @@ fn classifier(obs_dim: usize, config: &FilterConfig, seed: u64) -> ConcatNet {
     net
 }
 
-/// p(expert) of every transition under `net` (eval mode, in large batches).
-fn score_transitions(net: &mut ConcatNet, ds: &Dataset) -> Vec<f32> {
+/// p(expert) of every transition under `net` (eval mode, in batches of 8,192 rows).
+///
+/// The batches are dealt round-robin to one stream per pool thread (at most four), each with
+/// its own copy of the network: a stream's products then run on its own thread without waking
+/// the others for every pass (the single-stream version spent a fifth of its time in the
+/// scheduler). Every batch holds the same rows as in one stream, so the numbers are the same.
+fn score_transitions(net: &ConcatNet, ds: &Dataset) -> Vec<f32> {
     const BATCH: usize = 8192;
+    const MAX_STREAMS: usize = 4;
     let n = ds.n_transitions();
     let d = ds.obs_dim();
     let mut p = vec![0.0f32; n];
-    let mut start = 0;
-    while start < n {
-        let rows = BATCH.min(n - start);
-        let out = net.forward(
-            &ds.observations()[start * d..(start + rows) * d],
-            &ds.actions()[start * ACTION_DIM..(start + rows) * ACTION_DIM],
-            rows,
-            Mode::Eval,
-        );
-        loss::softmax_probability(out, 2, 1, &mut p[start..start + rows]);
-        start += rows;
+    let streams = rayon::current_num_threads().clamp(1, MAX_STREAMS);
+    let mut dealt: Vec<Vec<(usize, &mut [f32])>> = (0..streams).map(|_| Vec::new()).collect();
+    for (i, chunk) in p.chunks_mut(BATCH).enumerate() {
+        dealt[i % streams].push((i * BATCH, chunk));
     }
+    rayon::scope(|scope| {
+        for batches in dealt {
+            let mut net = net.clone();
+            scope.spawn(move |_| {
+                for (start, out) in batches {
+                    let rows = out.len();
+                    let logits = net.forward(
+                        &ds.observations()[start * d..(start + rows) * d],
+                        &ds.actions()[start * ACTION_DIM..(start + rows) * ACTION_DIM],
+                        rows,
+                        Mode::Eval,
+                    );
+                    loss::softmax_probability(logits, 2, 1, out);
+                }
+            });
+        }
+    });
     p
 }
 
@@ -347,6 +388,12 @@ fn train_member(
         .div_ceil(half)
         .max(config.min_steps_per_turn.div_ceil(epochs));
     let total_steps = epochs * steps_per_epoch;
+    // When every negative keeps a positive state (the winners' kinds, the default), negative
+    // `half + i` pairs with positive `i` of the same batch, as in the winners' code, and the
+    // state encoder runs on the `half` distinct states only (`ConcatNet::forward_tiled`; the
+    // same numbers as encoding all `batch` rows, at about half the work of a step).
+    let paired = kinds[1] == 0.0 && kinds[2] == 0.0 && kinds[4] == 0.0;
+    let x_rows = if paired { half } else { batch };
     let mut order = pos_rows.to_vec();
     // Fills the batch of step `s` (shuffling the positives first at an epoch's start). Called for
     // s = 0, 1, 2, ... in order, so the random stream is the same whatever runs beside it.
@@ -370,9 +417,25 @@ fn train_member(
             if (kind == 3 && other_rows.is_empty()) || (kind == 4 && neg_rows.is_empty()) {
                 kind = 0;
             }
+            let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+            if paired {
+                let pos = order[(step * half + i - half) % order.len()] as usize;
+                if kind == 3 {
+                    far_other_action(
+                        &mut rng,
+                        ds,
+                        other_rows,
+                        pos,
+                        config.min_action_distance,
+                        ar,
+                    );
+                } else {
+                    far_random_action(&mut rng, ds.action_row(pos), config.min_action_distance, ar);
+                }
+                continue;
+            }
             let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
             let xs = &mut x[i * d..(i + 1) * d];
-            let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
             let random_state = kind == 1 || kind == 2;
             if random_state {
                 for ((v, lo), hi) in xs.iter_mut().zip(low).zip(high) {
@@ -388,22 +451,14 @@ fn train_member(
                     xs.copy_from_slice(ds.obs_row(neg));
                     ar.copy_from_slice(ds.action_row(neg));
                 }
-                3 => {
-                    let true_action = ds.action_row(pos);
-                    let mut best = -1.0f32;
-                    for _ in 0..16 {
-                        let o = other_rows[rng.random_range(0..other_rows.len())] as usize;
-                        let dist =
-                            crate::trifinger::reward::distance(ds.action_row(o), true_action);
-                        if dist > best {
-                            best = dist;
-                            ar.copy_from_slice(ds.action_row(o));
-                        }
-                        if dist >= config.min_action_distance {
-                            break;
-                        }
-                    }
-                }
+                3 => far_other_action(
+                    &mut rng,
+                    ds,
+                    other_rows,
+                    pos,
+                    config.min_action_distance,
+                    ar,
+                ),
                 _ => {
                     far_random_action(&mut rng, ds.action_row(pos), config.min_action_distance, ar)
                 }
@@ -412,7 +467,7 @@ fn train_member(
     };
     // Two batch buffers: the next batch is assembled (serial work) while the current step trains
     // on the pool, so the second core does not idle through the assembly.
-    let (mut x, mut a) = (vec![0.0f32; batch * d], vec![0.0f32; batch * ACTION_DIM]);
+    let (mut x, mut a) = (vec![0.0f32; x_rows * d], vec![0.0f32; batch * ACTION_DIM]);
     let (mut next_x, mut next_a) = (x.clone(), a.clone());
     assemble(0, &mut x, &mut a);
     let mut last_loss = 0.0;
@@ -421,9 +476,9 @@ fn train_member(
         if cancel.load(Ordering::Relaxed) {
             return Err(SiftError::Cancelled);
         }
-        let (l, ()) = rayon::join(
+        let l = crate::nn::step_with_helpers(
             || {
-                let out = net.forward(&x, &a, batch, Mode::Train);
+                let out = net.forward_tiled(&x, x_rows, &a, batch, Mode::Train);
                 let l = loss::softmax_cross_entropy(out, &labels, 2, &mut grad);
                 net.backward(&grad);
                 adam.step(&mut net);
@@ -449,7 +504,7 @@ fn train_member(
             });
         }
     }
-    let p = score_transitions(&mut net, ds);
+    let p = score_transitions(&net, ds);
     Ok((p, last_loss))
 }
 

@@ -287,6 +287,24 @@ impl Mlp {
 
     /// Runs the network on `batch` rows of `x` (batch x input) and returns the output rows.
     pub fn forward(&mut self, x: &[f32], batch: usize, mode: Mode) -> &[f32] {
+        self.forward_repeated(x, batch, 1, mode)
+    }
+
+    /// [`Mlp::forward`] on a logical batch in which each of the `batch` rows of `x` stands for
+    /// `repeats` identical rows. The outputs are the rows' outputs (once each); in training mode
+    /// BatchNorm's statistics are those of the logical batch: its mean and biased variance equal
+    /// the distinct rows', only the unbiased running variance counts `batch x repeats` rows. The
+    /// backward pass then takes, for each row, the sum of its copies' output gradients and gives
+    /// exactly the logical batch's parameter gradients (BatchNorm's backward over equal copies
+    /// reduces to the distinct rows' with summed gradients), at 1 / `repeats` of the work.
+    pub fn forward_repeated(
+        &mut self,
+        x: &[f32],
+        batch: usize,
+        repeats: usize,
+        mode: Mode,
+    ) -> &[f32] {
+        let stat_rows = batch * repeats.max(1);
         self.ensure_batch(batch);
         self.batch = batch;
         let n_in = batch * self.widths[0];
@@ -305,6 +323,7 @@ impl Mlp {
                 input,
                 output,
                 batch,
+                stat_rows,
                 mode,
                 self.precision,
                 fused,
@@ -585,11 +604,13 @@ fn column_moments(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
     (mean, var)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn forward_layer(
     layer: &mut Layer,
     input: &[f32],
     output: &mut [f32],
     batch: usize,
+    stat_rows: usize,
     mode: Mode,
     precision: Precision,
     relu_after: bool,
@@ -644,10 +665,10 @@ fn forward_layer(
                 }
                 Mode::Train => {
                     let (mean, var) = column_moments(input, d);
-                    let n = batch as f32;
+                    let n = stat_rows as f32;
                     for j in 0..d {
                         inv_std[j] = 1.0 / (var[j] + BN_EPS).sqrt();
-                        let unbiased = if batch > 1 {
+                        let unbiased = if stat_rows > 1 {
                             var[j] * n / (n - 1.0)
                         } else {
                             var[j]

@@ -157,6 +157,74 @@ pub fn on_worker_thread<R: Send>(work: impl FnOnce() -> R + Send) -> R {
     rayon::scope(|_| work())
 }
 
+/// Runs `work` (one training step) on this pool thread while the other pool threads stay awake
+/// to help: one first runs `side` (the next batch's assembly), then every other thread polls
+/// the pool for `work`'s parallel pieces until `work` returns. Returns `work`'s result.
+///
+/// Why: a step makes dozens of parallel passes with short serial stretches between them (a
+/// loss, a column reduction, the small f32 products). In each stretch an idle rayon worker goes
+/// to sleep after about 35 µs of spinning and must be woken by a futex for the next pass:
+/// `perf` put 15-18 % of a filter turn in the scheduler and the run used 157 % of 200 % CPU.
+/// A helper that keeps polling (`rayon::yield_now`) takes the next pass at once. A helper gives
+/// up after [`HELPER_IDLE_LIMIT`] without work, so that helpers of several trainings sharing the
+/// pool can never wait on one another for long; the result never depends on who ran what.
+pub fn step_with_helpers<R: Send>(
+    work: impl FnOnce() -> R + Send,
+    side: impl FnOnce() + Send,
+) -> R {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let done = AtomicBool::new(false);
+    let owner = rayon::current_thread_index();
+    let helpers = rayon::current_num_threads().saturating_sub(1).max(1);
+    rayon::scope(|s| {
+        let done = &done;
+        s.spawn(move |_| {
+            side();
+            help_until(done, owner);
+        });
+        for _ in 1..helpers {
+            s.spawn(move |_| help_until(done, owner));
+        }
+        let r = work();
+        done.store(true, Ordering::Release);
+        r
+    })
+}
+
+/// How long a helper of [`step_with_helpers`] polls without finding work before it returns.
+pub const HELPER_IDLE_LIMIT: std::time::Duration = std::time::Duration::from_millis(2);
+
+/// Executes pool work until `done` or [`HELPER_IDLE_LIMIT`] without any; returns at once on the
+/// thread that runs the step itself (it may pick a helper up while it waits inside the step).
+fn help_until(done: &std::sync::atomic::AtomicBool, owner: Option<usize>) {
+    use std::sync::atomic::Ordering;
+    if rayon::current_thread_index() == owner {
+        return;
+    }
+    let mut idle_since: Option<std::time::Instant> = None;
+    let mut idle_polls = 0u32;
+    while !done.load(Ordering::Acquire) {
+        match rayon::yield_now() {
+            Some(rayon::Yield::Executed) => {
+                idle_since = None;
+                idle_polls = 0;
+            }
+            Some(rayon::Yield::Idle) => {
+                // The clock only every 64 empty polls (reading it costs more than a poll).
+                idle_polls = idle_polls.wrapping_add(1);
+                if idle_polls.is_multiple_of(64) {
+                    let since = *idle_since.get_or_insert_with(std::time::Instant::now);
+                    if since.elapsed() > HELPER_IDLE_LIMIT {
+                        return;
+                    }
+                }
+                std::hint::spin_loop();
+            }
+            None => return,
+        }
+    }
+}
+
 /// Makes this thread and every rayon worker flush denormal floats to zero (x86-64 MXCSR FTZ and
 /// DAZ bits; a no-op elsewhere).
 ///

@@ -286,6 +286,59 @@ fn the_concatenated_network_passes_its_gradient_check() {
 }
 
 #[test]
+fn a_tiled_forward_equals_the_forward_of_the_tiled_rows() {
+    // The filter's paired negatives: encoder rows repeat, so the encoder runs on the distinct
+    // rows only. Outputs, every gradient and BatchNorm's running statistics must be those of
+    // the explicitly tiled batch (up to the order of f32 sums).
+    let encoder = MlpSpec::mlp(6, &[10], 4, None);
+    let predictor = MlpSpec::mlp(4 + 3, &[8], 2, None);
+    for (x_rows, batch) in [(6, 12), (4, 12), (5, 5)] {
+        let mut tiled = ConcatNet::new(&encoder, 3, &predictor, 5);
+        let mut full = tiled.clone();
+        let x = data(x_rows * 6, 1);
+        let side = data(batch * 3, 2);
+        let labels: Vec<u8> = (0..batch).map(|i| u8::from(i % 3 == 0)).collect();
+        let x_full: Vec<f32> = x.iter().copied().cycle().take(batch * 6).collect();
+        let mut grads = Vec::new();
+        let mut outputs = Vec::new();
+        for (net, tile) in [(&mut tiled, true), (&mut full, false)] {
+            let out = if tile {
+                net.forward_tiled(&x, x_rows, &side, batch, Mode::Train)
+            } else {
+                net.forward(&x_full, &side, batch, Mode::Train)
+            }
+            .to_vec();
+            let mut g = vec![0.0; out.len()];
+            softmax_cross_entropy(&out, &labels, 2, &mut g);
+            net.backward(&g);
+            outputs.push(out);
+            let mut all: Vec<f32> = net
+                .params_and_grads()
+                .iter()
+                .flat_map(|(_, g)| g.to_vec())
+                .collect();
+            for (name, _, t) in net.parts().0.named_tensors() {
+                if name.contains("running") {
+                    all.extend_from_slice(t);
+                }
+            }
+            grads.push(all);
+        }
+        assert!(
+            relative_l2(&outputs[0], &outputs[1]) < 1e-6,
+            "outputs {x_rows}/{batch}"
+        );
+        assert_eq!(grads[0].len(), grads[1].len());
+        let err = relative_l2(&grads[0], &grads[1]);
+        assert!(
+            err < 1e-5,
+            "gradients and running statistics {x_rows}/{batch}: {err}"
+        );
+        assert!(grads[0].iter().any(|g| *g != 0.0));
+    }
+}
+
+#[test]
 #[cfg(target_arch = "x86_64")]
 fn denormals_are_flushed_once_asked() {
     flush_denormals();
