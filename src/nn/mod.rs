@@ -174,9 +174,10 @@ pub fn step_with_helpers<R: Send>(
 ) -> R {
     use std::sync::atomic::{AtomicBool, Ordering};
     let done = AtomicBool::new(false);
-    let owner = rayon::current_thread_index();
     let helpers = rayon::current_num_threads().saturating_sub(1).max(1);
     rayon::scope(|s| {
+        // The thread that runs the step (a pool thread even when called from outside the pool).
+        let owner = rayon::current_thread_index();
         let done = &done;
         s.spawn(move |_| {
             side();

@@ -186,10 +186,17 @@ fn train_steps(
     let labels: Vec<u8> = (0..batch).map(|i| u8::from(x[i * input] > 0.0)).collect();
     let mut g = vec![0.0; batch * 2];
     for _ in 0..steps {
-        let out = net.forward(&x, batch, Mode::Train).to_vec();
-        softmax_cross_entropy(&out, &labels, 2, &mut g);
-        net.backward(&g);
-        adam.step(&mut net);
+        // As the training loops run a step: with helpers polling the pool (several trainings
+        // side by side then also test that their helpers never wait on each other for good).
+        step_with_helpers(
+            || {
+                let out = net.forward(&x, batch, Mode::Train).to_vec();
+                softmax_cross_entropy(&out, &labels, 2, &mut g);
+                net.backward(&g);
+                adam.step(&mut net);
+            },
+            || {},
+        );
     }
     to_safetensors(&net).unwrap()
 }
