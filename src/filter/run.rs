@@ -395,6 +395,15 @@ fn train_member(
     let paired = kinds[1] == 0.0 && kinds[2] == 0.0 && kinds[4] == 0.0;
     let x_rows = if paired { half } else { batch };
     let mut order = pos_rows.to_vec();
+    // A negative's action, far from the true action of row `pos`: another episode's or random.
+    let far_action = |rng: &mut ChaCha8Rng, other: bool, pos: usize, out: &mut [f32]| {
+        let min_distance = config.min_action_distance;
+        if other {
+            far_other_action(rng, ds, other_rows, pos, min_distance, out);
+        } else {
+            far_random_action(rng, ds.action_row(pos), min_distance, out);
+        }
+    };
     // Fills the batch of step `s` (shuffling the positives first at an epoch's start). Called for
     // s = 0, 1, 2, ... in order, so the random stream is the same whatever runs beside it.
     let mut assemble = |s: usize, x: &mut [f32], a: &mut [f32]| {
@@ -420,18 +429,7 @@ fn train_member(
             let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
             if paired {
                 let pos = order[(step * half + i - half) % order.len()] as usize;
-                if kind == 3 {
-                    far_other_action(
-                        &mut rng,
-                        ds,
-                        other_rows,
-                        pos,
-                        config.min_action_distance,
-                        ar,
-                    );
-                } else {
-                    far_random_action(&mut rng, ds.action_row(pos), config.min_action_distance, ar);
-                }
+                far_action(&mut rng, kind == 3, pos, ar);
                 continue;
             }
             let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
@@ -451,17 +449,7 @@ fn train_member(
                     xs.copy_from_slice(ds.obs_row(neg));
                     ar.copy_from_slice(ds.action_row(neg));
                 }
-                3 => far_other_action(
-                    &mut rng,
-                    ds,
-                    other_rows,
-                    pos,
-                    config.min_action_distance,
-                    ar,
-                ),
-                _ => {
-                    far_random_action(&mut rng, ds.action_row(pos), config.min_action_distance, ar)
-                }
+                _ => far_action(&mut rng, kind == 3, pos, ar),
             }
         }
     };
