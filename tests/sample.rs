@@ -384,3 +384,34 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     ]);
     assert_eq!(again.status.code(), Some(1));
 }
+
+#[test]
+fn tiling_the_sample_repeats_its_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tiled.zarr");
+    // 40 episodes of 750 steps: 70,000 transitions take 94 episodes (two rounds and 14 more).
+    let run = common::sift(&[
+        "bench",
+        "tile",
+        common::sample().to_str().unwrap(),
+        "--transitions",
+        "70000",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let source = formats::read_labels(&formats::labels_sidecar(&common::sample())).unwrap();
+    let tiled = formats::read_labels(&dir.path().join("tiled.labels.csv")).unwrap();
+    let ds = formats::read(&out, &ReadOptions::default()).unwrap();
+    assert_eq!(ds.n_episodes(), 94);
+    let rows = tiled.for_dataset(&ds).unwrap();
+    let src_ds = formats::read(&common::sample(), &ReadOptions::default()).unwrap();
+    let src_rows = source.for_dataset(&src_ds).unwrap();
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(row.is_expert, src_rows[i % 40].is_expert, "episode {i}");
+    }
+}
