@@ -244,17 +244,12 @@ fn validate_accepts_what_augment_writes() {
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("aug.zarr");
-    let run = common::sift(&[
+    common::sift_ok(&[
         "augment",
         path.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     let check = common::sift(&["validate", out.to_str().unwrap()]);
     assert!(
         check.status.success(),

@@ -204,6 +204,11 @@ fn rate(seconds: f64, mut step: impl FnMut()) -> f64 {
     n as f64 / t0.elapsed().as_secs_f64()
 }
 
+/// [`rate`] of a training step, run as the training loops run one (`nn::step_with_helpers`).
+fn train_rate(seconds: f64, mut step: impl FnMut() + Send) -> f64 {
+    rate(seconds, || sift::nn::step_with_helpers(&mut step, || {}))
+}
+
 fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     use sift::nn::{Adam, AdamConfig, ConcatNet, Mlp, MlpSpec, Mode, loss};
     let b = args.batch;
@@ -229,17 +234,11 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     net.set_precision(precision);
     let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
     let mut g = vec![0.0; b * 2];
-    let train = rate(args.seconds, || {
-        // As the training loops run a step (nn::step_with_helpers).
-        sift::nn::step_with_helpers(
-            || {
-                let out = net.forward(&x, &side, b, Mode::Train).to_vec();
-                loss::softmax_cross_entropy(&out, &labels, 2, &mut g);
-                net.backward(&g);
-                adam.step(&mut net);
-            },
-            || {},
-        );
+    let train = train_rate(args.seconds, || {
+        let out = net.forward(&x, &side, b, Mode::Train).to_vec();
+        loss::softmax_cross_entropy(&out, &labels, 2, &mut g);
+        net.backward(&g);
+        adam.step(&mut net);
     });
     let infer = rate(args.seconds, || {
         net.forward(&x, &side, b, Mode::Eval);
@@ -261,20 +260,14 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
     net.set_precision(precision);
     let mut adam = Adam::new(AdamConfig::new(1e-3, 3e-3), &mut net);
     let half = (b / 2).max(1);
-    let train = rate(args.seconds, || {
-        // As the training loops run a step (nn::step_with_helpers).
-        sift::nn::step_with_helpers(
-            || {
-                let out = net
-                    .forward_tiled(&x[..half * d], half, &side, 2 * half, Mode::Train)
-                    .to_vec();
-                let g = &mut g[..4 * half];
-                loss::softmax_cross_entropy(&out, &labels[..2 * half], 2, g);
-                net.backward(g);
-                adam.step(&mut net);
-            },
-            || {},
-        );
+    let train = train_rate(args.seconds, || {
+        let out = net
+            .forward_tiled(&x[..half * d], half, &side, 2 * half, Mode::Train)
+            .to_vec();
+        let g = &mut g[..4 * half];
+        loss::softmax_cross_entropy(&out, &labels[..2 * half], 2, g);
+        net.backward(g);
+        adam.step(&mut net);
     });
     reports.push(NnReport {
         net: "classifier-paired",
@@ -298,17 +291,11 @@ fn bench_nn(args: &NnArgs) -> Vec<NnReport> {
         net.set_precision(precision);
         let mut adam = Adam::new(AdamConfig::new(1e-3, 0.0), &mut net);
         let mut g = vec![0.0; b * out_dim];
-        let train = rate(args.seconds, || {
-            // As the training loops run a step (nn::step_with_helpers).
-            sift::nn::step_with_helpers(
-                || {
-                    let out = net.forward(&x, b, Mode::Train).to_vec();
-                    loss::mse(&out, t, &mut g);
-                    net.backward(&g);
-                    adam.step(&mut net);
-                },
-                || {},
-            );
+        let train = train_rate(args.seconds, || {
+            let out = net.forward(&x, b, Mode::Train).to_vec();
+            loss::mse(&out, t, &mut g);
+            net.backward(&g);
+            adam.step(&mut net);
         });
         let infer = rate(args.seconds, || {
             net.forward(&x, b, Mode::Eval);

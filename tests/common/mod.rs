@@ -37,6 +37,11 @@ pub fn sift(args: &[&str]) -> Output {
         .expect("the sift binary runs")
 }
 
+/// Runs the `sift` binary and asserts that it succeeds (its stderr in the message).
+pub fn sift_ok(args: &[&str]) -> Output {
+    sift_ok_with_env(&[], args)
+}
+
 /// Runs the `sift` binary with extra environment variables and asserts that it succeeds.
 pub fn sift_ok_with_env(env: &[(&str, &str)], args: &[&str]) -> Output {
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_sift"))
