@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use sift::filter::{self, FilterConfig, NegativeMix, Progress, SeedRule, Threshold};
+use sift::filter::{self, EpochSize, FilterConfig, NegativeMix, Progress, SeedRule, Threshold};
 use sift::selection::Confusion;
 
 use super::DatasetArgs;
@@ -19,6 +19,15 @@ pub enum NegativesArg {
     Winners,
     /// The paper's three kinds (random states included).
     Paper,
+}
+
+/// What one epoch holds.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum EpochSizeArg {
+    /// The winners': as many rows as positive transitions (n_positive / batch steps).
+    Winners,
+    /// Every positive transition once as a positive (n_positive / (batch / 2) steps).
+    EveryPositive,
 }
 
 /// Arguments of `sift filter`.
@@ -49,6 +58,9 @@ pub struct FilterArgs {
     /// Epochs per turn.
     #[arg(long)]
     epochs: Option<usize>,
+    /// What one epoch holds.
+    #[arg(long, value_enum, default_value = "winners")]
+    epoch_size: EpochSizeArg,
     /// Maximum number of turns.
     #[arg(long)]
     max_turns: Option<usize>,
@@ -115,6 +127,10 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     if let Some(e) = args.epochs {
         config.epochs = e;
     }
+    config.epoch_size = match args.epoch_size {
+        EpochSizeArg::Winners => EpochSize::Winners,
+        EpochSizeArg::EveryPositive => EpochSize::EveryPositive,
+    };
     if let Some(t) = args.max_turns {
         config.max_turns = t;
     }

@@ -86,6 +86,43 @@ impl NegativeMix {
     }
 }
 
+/// How many training rows an epoch holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpochSize {
+    /// The winners' epoch (their `TorchDatasetHandler`): as many rows as there are positive
+    /// transitions, positives and negatives together, so `n_positive / batch` steps. With
+    /// paired negatives a step holds `batch / 2` positives and a negative of each one's state;
+    /// the positives are drawn from a shuffled stream that passes over every positive transition
+    /// once every two epochs, so each state enters a turn's training as often, as a positive
+    /// and as a negative, as in their code.
+    Winners,
+    /// Every positive transition is a positive row once per epoch: `n_positive / (batch / 2)`
+    /// steps, twice the winners' training. Sift's epoch before session 6 (results written
+    /// before the field existed).
+    #[default]
+    EveryPositive,
+}
+
+impl EpochSize {
+    /// Training steps of one epoch over `n_positive` positive transitions at `batch` rows.
+    pub fn steps(self, n_positive: usize, batch: usize) -> usize {
+        let half = (batch / 2).max(1);
+        match self {
+            EpochSize::Winners => n_positive.div_ceil(2 * half),
+            EpochSize::EveryPositive => n_positive.div_ceil(half),
+        }
+    }
+
+    /// Epochs between two reshuffles of the positives (one pass over every positive).
+    pub fn epochs_per_pass(self) -> usize {
+        match self {
+            EpochSize::Winners => 2,
+            EpochSize::EveryPositive => 1,
+        }
+    }
+}
+
 /// How the selection threshold is chosen each turn.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -104,7 +141,7 @@ pub enum Threshold {
 }
 
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed
-/// (top 10 %) and thresholds, 20 epochs a turn, at most 5 turns.
+/// (top 10 %) and thresholds, 20 of the winners' epochs a turn, at most 5 turns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FilterConfig {
     /// First positives.
@@ -127,8 +164,13 @@ pub struct FilterConfig {
     pub weight_decay: f32,
     /// Mini-batch size (half positives, half negatives).
     pub batch: usize,
-    /// Epochs per turn; an epoch is one pass over the positive transitions.
+    /// Epochs per turn; an epoch is one pass over the positive transitions, sized by
+    /// [`FilterConfig::epoch_size`].
     pub epochs: usize,
+    /// What one epoch holds (the winners' epoch; files written before the field existed used
+    /// [`EpochSize::EveryPositive`]).
+    #[serde(default)]
+    pub epoch_size: EpochSize,
     /// At least this many training steps per turn, whatever the epochs give: with few positive
     /// transitions (a small dataset, an early turn) 20 epochs can be a dozen steps, too few for
     /// the classifier and for BatchNorm's running statistics (momentum 0.1) to settle.
@@ -162,6 +204,7 @@ impl FilterConfig {
             weight_decay: 3e-3,
             batch: 1024,
             epochs: 20,
+            epoch_size: EpochSize::Winners,
             min_steps_per_turn: 200,
             threshold: Threshold::Fixed {
                 theta: match task {
@@ -179,4 +222,36 @@ impl FilterConfig {
 
 fn default_low_confidence_fraction() -> f64 {
     0.3
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_winners_epoch_is_half_of_every_positive_once() {
+        // 9,000 positives (the dev set's 12 seed episodes) at batch 1024: the winners' epoch is
+        // 9,000 rows = 9 steps; every positive once as a positive takes 18.
+        assert_eq!(EpochSize::Winners.steps(9_000, 1024), 9);
+        assert_eq!(EpochSize::EveryPositive.steps(9_000, 1024), 18);
+        assert_eq!(EpochSize::Winners.steps(1, 1024), 1);
+        // A pass over the positives spans the same steps either way: one positive row each.
+        for n in [1, 511, 512, 513, 9_000, 280_500] {
+            let pass = |e: EpochSize| e.steps(n, 1024) * e.epochs_per_pass();
+            assert!(pass(EpochSize::Winners) * 512 >= n, "{n}");
+            assert!(
+                pass(EpochSize::Winners) <= pass(EpochSize::EveryPositive) + 1,
+                "{n}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_config_written_before_the_epoch_size_existed_reads_as_every_positive() {
+        let mut json = serde_json::to_value(FilterConfig::for_task(Task::Push)).unwrap();
+        assert_eq!(json["epoch_size"], "winners");
+        json.as_object_mut().unwrap().remove("epoch_size");
+        let old: FilterConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(old.epoch_size, EpochSize::EveryPositive);
+    }
 }

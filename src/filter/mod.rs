@@ -8,7 +8,7 @@
 pub mod config;
 pub mod run;
 
-pub use config::{FilterConfig, NegativeMix, SeedRule, Threshold};
+pub use config::{EpochSize, FilterConfig, NegativeMix, SeedRule, Threshold};
 pub use run::{
     EpisodeScore, FilterOutcome, FilterResult, Progress, TurnSummary, adaptive_threshold, run,
     top_fraction,

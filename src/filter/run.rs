@@ -383,11 +383,13 @@ fn train_member(
     labels[..half].fill(1);
     let mut grad = vec![0.0f32; batch * 2];
     let epochs = config.epochs.max(1);
-    let steps_per_epoch = pos_rows
-        .len()
-        .div_ceil(half)
+    let steps_per_epoch = config
+        .epoch_size
+        .steps(pos_rows.len(), batch)
         .max(config.min_steps_per_turn.div_ceil(epochs));
     let total_steps = epochs * steps_per_epoch;
+    // The positives are reshuffled once per pass over them; a pass is one epoch or two.
+    let steps_per_pass = steps_per_epoch * config.epoch_size.epochs_per_pass();
     // When every negative keeps a positive state (the winners' kinds, the default), negative
     // `half + i` pairs with positive `i` of the same batch, as in the winners' code, and the
     // state encoder runs on the `half` distinct states only (`ConcatNet::forward_tiled`; the
@@ -404,10 +406,10 @@ fn train_member(
             far_random_action(rng, ds.action_row(pos), min_distance, out);
         }
     };
-    // Fills the batch of step `s` (shuffling the positives first at an epoch's start). Called for
+    // Fills the batch of step `s` (shuffling the positives first at a pass's start). Called for
     // s = 0, 1, 2, ... in order, so the random stream is the same whatever runs beside it.
     let mut assemble = |s: usize, x: &mut [f32], a: &mut [f32]| {
-        let step = s % steps_per_epoch;
+        let step = s % steps_per_pass;
         if step == 0 {
             order.shuffle(&mut rng);
         }
