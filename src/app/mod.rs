@@ -429,6 +429,8 @@ impl SiftApp {
                         Progress::TurnDone {
                             turn,
                             n_selected,
+                            entered,
+                            left,
                             theta,
                             confidence,
                         } => {
@@ -440,7 +442,11 @@ impl SiftApp {
                             self.state.recompute();
                             self.state.log(
                                 Level::Info,
-                                format!("filter turn {}: {n_selected} episodes selected", turn + 1),
+                                format!(
+                                    "filter turn {}: {n_selected} episodes selected \
+                                     (+{entered} -{left})",
+                                    turn + 1
+                                ),
                             );
                         }
                     },

@@ -152,9 +152,16 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             bar.set_message(format!("loss {loss:.4}"));
         }
         Progress::TurnDone {
-            turn, n_selected, ..
+            turn,
+            n_selected,
+            entered,
+            left,
+            ..
         } => {
-            super::bench::bar_line(&bar, format!("turn {turn}: {n_selected} episodes selected"));
+            super::bench::bar_line(
+                &bar,
+                format!("turn {turn}: {n_selected} episodes selected (+{entered} -{left})"),
+            );
         }
     })?;
     bar.finish_and_clear();

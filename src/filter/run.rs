@@ -42,6 +42,10 @@ pub enum Progress {
         turn: usize,
         /// Episodes selected.
         n_selected: usize,
+        /// Selected episodes that were not positives of this turn.
+        entered: usize,
+        /// Positives of this turn no longer selected.
+        left: usize,
         /// The threshold used in this turn.
         theta: f64,
         /// Each episode's confidence after this turn (dataset order), so a viewer can update
@@ -59,6 +63,13 @@ pub struct TurnSummary {
     pub loss: f64,
     /// Episodes whose confidence reached the threshold.
     pub n_selected: usize,
+    /// Selected episodes that were not among this turn's positives (how the selection moves;
+    /// 0 and 0 below mean it settled). Absent in files written before it existed.
+    #[serde(default)]
+    pub entered: usize,
+    /// Positives of this turn that the threshold no longer selects.
+    #[serde(default)]
+    pub left: usize,
 }
 
 /// One episode's verdict.
@@ -623,9 +634,13 @@ fn run_on_pool(
         let selected: Vec<usize> = (0..ds.n_episodes())
             .filter(|&e| scores[e].0 >= theta)
             .collect();
+        let kept = selected.iter().filter(|&&e| is_positive[e]).count();
+        let (entered, left) = (selected.len() - kept, positives.len() - kept);
         progress(Progress::TurnDone {
             turn,
             n_selected: selected.len(),
+            entered,
+            left,
             theta,
             confidence: scores.iter().map(|s| s.0).collect(),
         });
@@ -633,6 +648,8 @@ fn run_on_pool(
             n_positive: positives.len(),
             loss: last_loss,
             n_selected: selected.len(),
+            entered,
+            left,
         });
         // Membership is recomputed from scratch each turn; stop when it settles. A turn that
         // selects nothing ends the run too.
@@ -765,6 +782,14 @@ mod tests {
                 .collect::<Vec<_>>()
         );
         assert!(result.turns.len() >= 2, "the selection grew from the seed");
+        for t in &result.turns {
+            assert_eq!(t.n_selected + t.left, t.n_positive + t.entered, "{t:?}");
+        }
+        assert!(result.turns[0].entered > 0, "{:?}", result.turns);
+        let last = result.turns.last().unwrap();
+        if result.turns.len() < small_config().max_turns {
+            assert_eq!((last.entered, last.left), (0, 0), "a settled run: {last:?}");
+        }
         assert!(matches!(
             events.first(),
             Some(Progress::Turn { turn: 0, .. })
