@@ -103,6 +103,82 @@ impl Confusion {
     }
 }
 
+/// How well a score ranks expert episodes above the others, judged with the labels: the ROC
+/// AUC and the best threshold in hindsight. It says how much of a selection's error a better
+/// threshold could remove and how much is in the ranking itself.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RankingQuality {
+    /// Probability that a random expert scores above a random non-expert (ties count half).
+    pub auc: f64,
+    /// The threshold (`score >= threshold` selects) with the highest accuracy; the highest such
+    /// threshold when several tie.
+    pub best_threshold: f64,
+    /// The confusion matrix at `best_threshold`.
+    pub best: Confusion,
+}
+
+impl RankingQuality {
+    /// Ranks `score` against `expert` (pairs beyond the shorter slice are ignored); `None`
+    /// when either class is empty or a score is NaN.
+    pub fn of(score: &[f64], expert: &[bool]) -> Option<Self> {
+        let n = score.len().min(expert.len());
+        if score[..n].iter().any(|v| v.is_nan()) {
+            return None;
+        }
+        let mut order: Vec<usize> = (0..n).collect();
+        // Descending score; equal scores form one group (a threshold cannot split them).
+        order.sort_by(|&a, &b| score[b].total_cmp(&score[a]));
+        let experts = expert[..n].iter().filter(|&&e| e).count();
+        let others = n - experts;
+        if experts == 0 || others == 0 {
+            return None;
+        }
+        let mut best = Confusion {
+            tp: 0,
+            fp: 0,
+            tn: others,
+            r#fn: experts,
+        };
+        let mut best_threshold = f64::INFINITY;
+        let (mut tp, mut fp) = (0usize, 0usize);
+        // Sum over the groups of (non-experts ranked above) x experts, plus half the ties.
+        let mut above_pairs = 0.0;
+        let mut i = 0;
+        while i < n {
+            let value = score[order[i]];
+            let (mut group_tp, mut group_fp) = (0usize, 0usize);
+            while i < n && score[order[i]] == value {
+                if expert[order[i]] {
+                    group_tp += 1;
+                } else {
+                    group_fp += 1;
+                }
+                i += 1;
+            }
+            // Experts of this group beat every non-expert below it and tie with its own.
+            above_pairs +=
+                group_tp as f64 * ((others - fp - group_fp) as f64 + 0.5 * group_fp as f64);
+            tp += group_tp;
+            fp += group_fp;
+            let c = Confusion {
+                tp,
+                fp,
+                tn: others - fp,
+                r#fn: experts - tp,
+            };
+            if c.accuracy() > best.accuracy() {
+                best = c;
+                best_threshold = value;
+            }
+        }
+        Some(RankingQuality {
+            auc: above_pairs / (experts as f64 * others as f64),
+            best_threshold,
+            best,
+        })
+    }
+}
+
 /// What the summary bar shows of a selection.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Summary {
@@ -320,6 +396,31 @@ mod tests {
         assert_eq!(mask, [true, false, true, false]);
         select_into(None, 3, 0.5, &Overrides::new(), &mut mask);
         assert_eq!(mask, [false; 3]);
+    }
+
+    #[test]
+    fn ranking_quality_counts_pairs_and_finds_the_best_cut() {
+        // Scores 0.9 (expert), 0.8 (other), 0.7 (expert), 0.7 (other), 0.1 (other).
+        let score = [0.9, 0.8, 0.7, 0.7, 0.1];
+        let expert = [true, false, true, false, false];
+        let q = RankingQuality::of(&score, &expert).unwrap();
+        // Expert 0.9 beats all 3 others; expert 0.7 beats 0.1, ties 0.7: 3 + 1.5 of 6 pairs.
+        assert!((q.auc - 4.5 / 6.0).abs() < 1e-12, "{q:?}");
+        // Cutting at 0.9 selects one expert: 4 of 5 right, the best (0.7 gives 3 of 5).
+        assert_eq!(q.best_threshold, 0.9);
+        assert_eq!((q.best.tp, q.best.fp, q.best.tn, q.best.r#fn), (1, 0, 3, 1));
+        // A perfect ranking.
+        let q = RankingQuality::of(&[0.2, 0.9, 0.1], &[false, true, false]).unwrap();
+        assert_eq!(q.auc, 1.0);
+        assert_eq!(q.best.accuracy(), 1.0);
+        // Reversed: AUC 0, and selecting nothing is the best cut.
+        let q = RankingQuality::of(&[0.9, 0.1], &[false, true]).unwrap();
+        assert_eq!(q.auc, 0.0);
+        assert_eq!(q.best.selected(), 0);
+        assert_eq!(q.best_threshold, f64::INFINITY);
+        // No experts, or a NaN: nothing to say.
+        assert!(RankingQuality::of(&[0.5, 0.4], &[false, false]).is_none());
+        assert!(RankingQuality::of(&[f64::NAN, 0.4], &[true, false]).is_none());
     }
 
     #[test]

@@ -330,6 +330,15 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     for name in ["sift", "top10", "top50"] {
         assert!(stdout.contains(&format!("  {name} ")), "{stdout}");
     }
+    // And how well the confidence and the return rank the episodes, with the best cut.
+    for name in ["sift", "return"] {
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with(&format!("  {name} ")) && l.contains(" ranking AUC ")),
+            "{stdout}"
+        );
+    }
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     for key in [
         "version",
@@ -348,6 +357,12 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     for key in ["index", "confidence", "selected"] {
         assert!(ep.get(key).is_some(), "episode lacks {key}");
     }
+    let turn = &r["turns"][0];
+    assert_eq!(
+        turn["n_selected"].as_u64().unwrap() + turn["left"].as_u64().unwrap(),
+        turn["n_positive"].as_u64().unwrap() + turn["entered"].as_u64().unwrap(),
+        "{turn}"
+    );
     assert_eq!(r["baselines"]["top10"].as_array().unwrap().len(), 4);
     assert_eq!(r["baselines"]["top50"].as_array().unwrap().len(), 20);
     // Written atomically: the result and its per-step sidecar, nothing else; a second run refuses

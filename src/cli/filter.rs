@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 
 use sift::filter::{self, EpochSize, FilterConfig, NegativeMix, Progress, SeedRule, Threshold};
-use sift::selection::Confusion;
+use sift::selection::{Confusion, RankingQuality};
 
 use super::DatasetArgs;
 
@@ -211,6 +211,23 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
                 "top50"
             )
         );
+        // How much of the error is the threshold's and how much the ranking's.
+        let confidence: Vec<f64> = result.episodes.iter().map(|e| e.confidence).collect();
+        let returns: Vec<f64> = sift::dataset::stats::episode_stats(&ds)
+            .iter()
+            .map(|s| s.return_)
+            .collect();
+        outln!("with hindsight (the labels choosing the threshold):");
+        for (name, score) in [("sift", &confidence), ("return", &returns)] {
+            if let Some(q) = RankingQuality::of(score, &expert) {
+                outln!(
+                    "  {name:<8} ranking AUC {:.3}; best cut {:.4}: {}",
+                    q.auc,
+                    q.best_threshold,
+                    confusion_line(&q.best, "").trim_start()
+                );
+            }
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
