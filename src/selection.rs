@@ -113,6 +113,9 @@ pub struct RankingQuality {
     /// The threshold (`score >= threshold` selects) with the highest accuracy; the highest such
     /// threshold when several tie.
     pub best_threshold: f64,
+    /// The highest score below `best_threshold` (minus infinity when none): every threshold in
+    /// (`below_best`, `best_threshold`] makes the same selection.
+    pub below_best: f64,
     /// The confusion matrix at `best_threshold`.
     pub best: Confusion,
 }
@@ -140,6 +143,7 @@ impl RankingQuality {
             r#fn: experts,
         };
         let mut best_threshold = f64::INFINITY;
+        let mut below_best = score[order[0]];
         let (mut tp, mut fp) = (0usize, 0usize);
         // Sum over the groups of (non-experts ranked above) x experts, plus half the ties.
         let mut above_pairs = 0.0;
@@ -169,13 +173,31 @@ impl RankingQuality {
             if c.accuracy() > best.accuracy() {
                 best = c;
                 best_threshold = value;
+                below_best = if i < n {
+                    score[order[i]]
+                } else {
+                    f64::NEG_INFINITY
+                };
             }
         }
         Some(RankingQuality {
             auc: above_pairs / (experts as f64 * others as f64),
             best_threshold,
+            below_best,
             best,
         })
+    }
+
+    /// The best cut with `decimals` decimals where one makes the same selection (a slider
+    /// shows and keeps three), else `best_threshold` itself.
+    pub fn rounded_threshold(&self, decimals: i32) -> f64 {
+        let scale = 10f64.powi(decimals);
+        let rounded = (self.best_threshold * scale).floor() / scale;
+        if rounded > self.below_best && rounded <= self.best_threshold {
+            rounded
+        } else {
+            self.best_threshold
+        }
     }
 }
 
@@ -409,6 +431,20 @@ mod tests {
         // Cutting at 0.9 selects one expert: 4 of 5 right, the best (0.7 gives 3 of 5).
         assert_eq!(q.best_threshold, 0.9);
         assert_eq!((q.best.tp, q.best.fp, q.best.tn, q.best.r#fn), (1, 0, 3, 1));
+        assert_eq!(q.below_best, 0.8);
+        assert_eq!(
+            q.rounded_threshold(0),
+            0.9,
+            "no whole number lies in (0.8, 0.9]"
+        );
+        let q = RankingQuality::of(&[0.43217, 0.2], &[true, false]).unwrap();
+        assert_eq!(q.rounded_threshold(3), 0.432);
+        assert_eq!(q.below_best, 0.2);
+        // The best cut selects everything: nothing below it.
+        let q = RankingQuality::of(&[0.5, 0.4], &[true, true]);
+        assert!(q.is_none(), "one class only");
+        let q = RankingQuality::of(&[0.9, 0.8, 0.1], &[true, true, false]).unwrap();
+        assert_eq!((q.best_threshold, q.below_best), (0.8, 0.1));
         // A perfect ranking.
         let q = RankingQuality::of(&[0.2, 0.9, 0.1], &[false, true, false]).unwrap();
         assert_eq!(q.auc, 1.0);

@@ -436,7 +436,7 @@ impl SiftApp {
                         } => {
                             // The views follow each finished turn.
                             if let Some(d) = &mut self.state.data {
-                                d.confidence = Some(confidence);
+                                d.set_confidence(confidence);
                             }
                             self.state.theta = theta;
                             self.state.recompute();

@@ -151,6 +151,9 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     if !has_conf {
         ui.weak("No confidences yet: run the filter or open a result.");
     }
+    if let Some(q) = state.data.as_ref().and_then(|d| d.ranking) {
+        hindsight_ui(ui, &q, out);
+    }
     ui.horizontal(|ui| {
         ui.label("Colour by");
         let has_labels = state.data.as_ref().is_some_and(|d| d.expert.is_some());
@@ -173,6 +176,41 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     if !state.overrides.is_empty() && ui.button("Clear overrides").clicked() {
         out.push(Command::ClearOverrides);
     }
+}
+
+/// With labels: how well the confidence ranks the experts and where the labels would cut.
+fn hindsight_ui(ui: &mut Ui, q: &sift::selection::RankingQuality, out: &mut Commands) {
+    ui.horizontal_wrapped(|ui| {
+        let c = &q.best;
+        let text = if q.best_threshold.is_finite() {
+            format!(
+                "labels' best cut {:.3}: accuracy {}, precision {}",
+                q.rounded_threshold(3),
+                percent(c.accuracy()),
+                percent(c.precision())
+            )
+        } else {
+            format!(
+                "labels' best cut: none selected, accuracy {}",
+                percent(c.accuracy())
+            )
+        };
+        ui.weak(text).on_hover_text(format!(
+            "With hindsight: the threshold the labels would choose for the highest accuracy \
+             (TP {} FP {} TN {} FN {}), and the ROC AUC of the confidence, {:.3}: what a \
+             better threshold could gain, and what only a better ranking could",
+            c.tp, c.fp, c.tn, c.r#fn, q.auc
+        ));
+        ui.weak(format!("AUC {:.3}", q.auc));
+        if q.best_threshold.is_finite()
+            && ui
+                .small_button("Use")
+                .on_hover_text("Set theta_conf to the labels' best cut")
+                .clicked()
+        {
+            out.push(Command::SetTheta(q.rounded_threshold(3)));
+        }
+    });
 }
 
 /// Bars of a histogram at the bin centres.

@@ -13,7 +13,7 @@ use sift::export::ExportFormat;
 use sift::filter::FilterResult;
 use sift::formats::result::{LoadedResult, read_result, result_sidecar};
 use sift::formats::{self, ReadOptions};
-use sift::selection::{EpisodeColumns, Overrides, SelectionView};
+use sift::selection::{EpisodeColumns, Overrides, RankingQuality, SelectionView};
 use sift::symmetry::{Rotation, Symmetry};
 use sift::{Dataset, LayoutKind};
 
@@ -45,6 +45,9 @@ pub struct DatasetView {
     pub confidence_min: Option<Vec<f64>>,
     /// 10th percentile.
     pub confidence_p10: Option<Vec<f64>>,
+    /// How well the confidence ranks the labelled experts (when both exist), with the best
+    /// threshold in hindsight. Follows `confidence` (see [`DatasetView::refresh_ranking`]).
+    pub ranking: Option<RankingQuality>,
     /// Per-step p(expert) of every transition.
     pub step_probabilities: Option<Arc<Vec<f32>>>,
     /// The filter result the confidences came from (kept for saving).
@@ -117,6 +120,7 @@ impl DatasetView {
             confidence: None,
             confidence_min: None,
             confidence_p10: None,
+            ranking: None,
             step_probabilities: None,
             filter: None,
             result_path: None,
@@ -151,6 +155,7 @@ impl DatasetView {
                 self.stored_selection = Some(loaded.selected);
             }
         }
+        self.refresh_ranking();
         self.result_path = Some(loaded.path);
     }
 
@@ -173,6 +178,21 @@ impl DatasetView {
         self.step_probabilities = step_probabilities.map(Arc::new);
         self.stored_selection = None;
         self.filter = Some(result);
+        self.refresh_ranking();
+    }
+
+    /// Sets the per-episode confidence (a filter turn in the app) and what follows from it.
+    pub fn set_confidence(&mut self, confidence: Vec<f64>) {
+        self.confidence = Some(confidence);
+        self.refresh_ranking();
+    }
+
+    /// Recomputes [`DatasetView::ranking`] after the confidence changed (once, not per frame).
+    pub fn refresh_ranking(&mut self) {
+        self.ranking = match (&self.confidence, &self.expert) {
+            (Some(c), Some(e)) => RankingQuality::of(c, e),
+            _ => None,
+        };
     }
 
     /// The columns the selection is computed from.

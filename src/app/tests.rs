@@ -109,6 +109,33 @@ fn the_sample_opens_with_its_result_and_labels() {
 }
 
 #[test]
+fn the_labels_best_cut_is_shown_and_used_on_click() {
+    let mut h = loaded_sample();
+    let q = h
+        .state()
+        .state
+        .data
+        .as_ref()
+        .unwrap()
+        .ranking
+        .expect("the sample has labels");
+    // The sample's shipped result ranks its 19 experts well but not perfectly.
+    assert!(q.auc > 0.8 && q.auc < 1.0, "{q:?}");
+    assert!(q.best_threshold.is_finite() && q.best_threshold < h.state().state.theta);
+    let text = format!("labels' best cut {:.3}", q.rounded_threshold(3));
+    assert!(h.query_by_label_contains(&text).is_some(), "shows '{text}'");
+    h.get_by_label("Use").click();
+    h.run_steps(2);
+    let app = h.state();
+    assert_eq!(app.state.theta, q.rounded_threshold(3));
+    let c = app.state.selection.summary.confusion.unwrap();
+    assert_eq!(
+        c, q.best,
+        "the selection at the best cut is the one the labels chose"
+    );
+}
+
+#[test]
 fn every_widget_has_an_accessible_name() {
     // `run` settles the UI and then runs kittest's accessibility check (it panics on a widget
     // without a name): once empty, once with the sample and a focused episode.
