@@ -212,14 +212,22 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             )
         );
         // How much of the error is the threshold's and how much the ranking's.
-        let confidence: Vec<f64> = result.episodes.iter().map(|e| e.confidence).collect();
+        let column = |get: fn(&filter::EpisodeScore) -> f64| -> Vec<f64> {
+            result.episodes.iter().map(get).collect()
+        };
         let returns: Vec<f64> = sift::dataset::stats::episode_stats(&ds)
             .iter()
             .map(|s| s.return_)
             .collect();
         outln!("with hindsight (the labels choosing the threshold):");
-        for (name, score) in [("sift", &confidence), ("return", &returns)] {
-            if let Some(q) = RankingQuality::of(score, &expert) {
+        // The confidence (mean p), the other episode statistics of p, and the return.
+        for (name, score) in [
+            ("sift", column(|e| e.confidence)),
+            ("min p", column(|e| e.min)),
+            ("p10 p", column(|e| e.p10)),
+            ("return", returns),
+        ] {
+            if let Some(q) = RankingQuality::of(&score, &expert) {
                 outln!(
                     "  {name:<8} ranking AUC {:.3}; best cut {:.4}: {}",
                     q.auc,
