@@ -289,12 +289,25 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
 
     let jp = layout.range(FieldName::JointPosition);
     let tp = layout.range(FieldName::FingertipPosition);
+    let (low, high) = layout.obs_bounds();
+    let (jp_low, jp_high) = (&low[jp.clone()], &high[jp.clone()]);
     push(
         "fingertip_kinematics",
-        "fingertip positions equal the forward kinematics of the joint positions",
+        "fingertip positions equal the forward kinematics of the joint positions (rows with a \
+         joint clipped to its bound excepted)",
         Severity::Error,
         count_rows(eps, |r, _, _| {
             let row = row(r);
+            // The official loader clips observations to the observation space: a joint held at
+            // its bound was past it in the simulator, while the fingertip was not clipped, so
+            // the two no longer agree (seen in datagen output: 1 row in 180,000).
+            let clipped = row[jp.clone()]
+                .iter()
+                .zip(jp_low.iter().zip(jp_high))
+                .any(|(&v, (&lo, &hi))| v == lo || v == hi);
+            if clipped {
+                return false;
+            }
             let tips = kinematics::fingertip_positions(&row[jp.clone()]);
             let stored = &row[tp.clone()];
             tips.iter().enumerate().any(|(f, t)| {
@@ -303,7 +316,6 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
         }),
     );
 
-    let (low, high) = layout.obs_bounds();
     push(
         "within_bounds",
         "observations lie within the official observation-space bounds (the loader clips them)",
@@ -379,5 +391,39 @@ mod tests {
             .unwrap();
         assert_eq!((pa.violations, pa.first_row), (1, Some(7)));
         assert!(!report.ok());
+    }
+
+    #[test]
+    fn a_joint_clipped_to_its_bound_is_not_a_kinematics_error() {
+        let ds = synthetic_push(2, 5);
+        let layout = ds.layout().clone();
+        let d = layout.obs_dim();
+        let jp = layout.range(FieldName::JointPosition);
+        let (low, _) = layout.obs_bounds();
+        let mut obs = ds.observations().to_vec();
+        // Row 3: finger 240's middle joint clipped to its lower bound (0 rad), as the loader
+        // does; its fingertip still says where the finger was. Row 6: the same joint moved by
+        // 0.2 rad inside its range, a real mismatch.
+        let middle_240 = jp.start + 7;
+        assert!((obs[3 * d + middle_240] - low[middle_240]).abs() > 0.05, "the clip moves it");
+        obs[3 * d + middle_240] = low[middle_240];
+        obs[6 * d + middle_240] += 0.2;
+        let bad = Dataset::new(
+            layout,
+            obs,
+            ds.actions().to_vec(),
+            ds.rewards().to_vec(),
+            ds.timeouts().to_vec(),
+            ds.episodes().to_vec(),
+            ds.origin().clone(),
+        )
+        .unwrap();
+        let report = run_checks(&bad);
+        let fk = report
+            .checks
+            .iter()
+            .find(|c| c.name == "fingertip_kinematics")
+            .unwrap();
+        assert_eq!((fk.violations, fk.first_row), (1, Some(6)));
     }
 }
