@@ -405,7 +405,10 @@ mod tests {
         // does; its fingertip still says where the finger was. Row 6: the same joint moved by
         // 0.2 rad inside its range, a real mismatch.
         let middle_240 = jp.start + 7;
-        assert!((obs[3 * d + middle_240] - low[middle_240]).abs() > 0.05, "the clip moves it");
+        assert!(
+            (obs[3 * d + middle_240] - low[middle_240]).abs() > 0.05,
+            "the clip moves it"
+        );
         obs[3 * d + middle_240] = low[middle_240];
         obs[6 * d + middle_240] += 0.2;
         let bad = Dataset::new(
