@@ -350,6 +350,24 @@ mod tests {
     use super::*;
     use crate::dataset::testutil::synthetic_push;
 
+    /// `ds` with its observations replaced (the tests corrupt a copy).
+    fn with_observations(ds: &Dataset, obs: Vec<f32>) -> Dataset {
+        Dataset::new(
+            ds.layout().clone(),
+            obs,
+            ds.actions().to_vec(),
+            ds.rewards().to_vec(),
+            ds.timeouts().to_vec(),
+            ds.episodes().to_vec(),
+            ds.origin().clone(),
+        )
+        .unwrap()
+    }
+
+    fn named<'a>(report: &'a CheckReport, name: &str) -> &'a CheckResult {
+        report.checks.iter().find(|c| c.name == name).unwrap()
+    }
+
     #[test]
     fn synthetic_data_passes_the_structural_checks() {
         let ds = synthetic_push(3, 5);
@@ -373,22 +391,8 @@ mod tests {
         let d = layout.obs_dim();
         let pa = layout.range(FieldName::PreviousAction);
         obs[7 * d + pa.start + 4] += 0.25;
-        let bad = Dataset::new(
-            layout,
-            obs,
-            ds.actions().to_vec(),
-            ds.rewards().to_vec(),
-            ds.timeouts().to_vec(),
-            ds.episodes().to_vec(),
-            ds.origin().clone(),
-        )
-        .unwrap();
-        let report = run_checks(&bad);
-        let pa = report
-            .checks
-            .iter()
-            .find(|c| c.name == "previous_action")
-            .unwrap();
+        let report = run_checks(&with_observations(&ds, obs));
+        let pa = named(&report, "previous_action");
         assert_eq!((pa.violations, pa.first_row), (1, Some(7)));
         assert!(!report.ok());
     }
@@ -411,22 +415,8 @@ mod tests {
         );
         obs[3 * d + middle_240] = low[middle_240];
         obs[6 * d + middle_240] += 0.2;
-        let bad = Dataset::new(
-            layout,
-            obs,
-            ds.actions().to_vec(),
-            ds.rewards().to_vec(),
-            ds.timeouts().to_vec(),
-            ds.episodes().to_vec(),
-            ds.origin().clone(),
-        )
-        .unwrap();
-        let report = run_checks(&bad);
-        let fk = report
-            .checks
-            .iter()
-            .find(|c| c.name == "fingertip_kinematics")
-            .unwrap();
+        let report = run_checks(&with_observations(&ds, obs));
+        let fk = named(&report, "fingertip_kinematics");
         assert_eq!((fk.violations, fk.first_row), (1, Some(6)));
     }
 }
