@@ -300,11 +300,22 @@ impl Binning {
 
     /// Counts the values where `keep` holds into `counts` (resized to the bin count).
     pub fn count_into(&self, values: &[f64], keep: impl Fn(usize) -> bool, counts: &mut Vec<u32>) {
+        self.count_mapped_into(values, |v| v, keep, counts);
+    }
+
+    /// As [`Binning::count_into`], binning `map(v)` (a value's place on a plot axis).
+    pub fn count_mapped_into(
+        &self,
+        values: &[f64],
+        map: impl Fn(f64) -> f64,
+        keep: impl Fn(usize) -> bool,
+        counts: &mut Vec<u32>,
+    ) {
         counts.clear();
         counts.resize(self.n_bins, 0);
         for (i, &v) in values.iter().enumerate() {
             if keep(i) {
-                counts[self.bin(v)] += 1;
+                counts[self.bin(map(v))] += 1;
             }
         }
     }
@@ -317,18 +328,83 @@ pub struct EpisodeColumns<'a> {
     pub returns: &'a [f64],
     /// Transitions of each episode.
     pub lens: &'a [usize],
-    /// Classifier confidence, when a result is loaded.
+    /// Classifier confidence (the statistic theta applies to), when a result is loaded.
     pub confidence: Option<&'a [f64]>,
+    /// Where the confidence histogram puts it.
+    pub axis: ScoreAxis,
     /// Ground truth, when labels are loaded.
     pub expert: Option<&'a [bool]>,
 }
 
-/// Bins of the confidence histogram: 40 over [0, 1].
+/// Bins of the confidence histogram of the mean: 40 over [0, 1].
 pub const CONFIDENCE_BINS: Binning = Binning {
     lo: 0.0,
     hi: 1.0,
     n_bins: 40,
 };
+
+/// Where a confidence sits on the plots' x axis: the mean on [0, 1] as it is; the min and the
+/// 10th percentile by log10, since an expert's min p is about 0.01-0.1 and a weak episode's
+/// 1e-4 or less, all in the first bin of a linear axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScoreAxis {
+    /// x = p on [0, 1].
+    Linear,
+    /// x = log10 p on [-6, 0] (smaller p at -6).
+    Log10,
+}
+
+/// The lowest log10 p the log axis shows; smaller values are drawn there.
+const LOG10_FLOOR: f64 = -6.0;
+
+impl ScoreAxis {
+    /// The axis of a statistic's plots.
+    pub fn of(statistic: crate::filter::Statistic) -> Self {
+        match statistic {
+            crate::filter::Statistic::Mean => ScoreAxis::Linear,
+            crate::filter::Statistic::Min | crate::filter::Statistic::P10 => ScoreAxis::Log10,
+        }
+    }
+
+    /// The x of a confidence (NaN stays NaN).
+    pub fn to_axis(self, p: f64) -> f64 {
+        match self {
+            ScoreAxis::Linear => p,
+            ScoreAxis::Log10 if p.is_nan() => p,
+            ScoreAxis::Log10 => p.max(0.0).log10().max(LOG10_FLOOR),
+        }
+    }
+
+    /// The confidence at `x` (clamped to the axis).
+    pub fn from_axis(self, x: f64) -> f64 {
+        let (lo, hi) = self.range();
+        let x = x.clamp(lo, hi);
+        match self {
+            ScoreAxis::Linear => x,
+            ScoreAxis::Log10 => 10f64.powf(x),
+        }
+    }
+
+    /// The axis' extent in x.
+    pub fn range(self) -> (f64, f64) {
+        match self {
+            ScoreAxis::Linear => (0.0, 1.0),
+            ScoreAxis::Log10 => (LOG10_FLOOR, 0.0),
+        }
+    }
+
+    /// The histogram's bins in x: 40 on the linear axis, 48 (8 a decade) on the log axis.
+    pub fn bins(self) -> Binning {
+        match self {
+            ScoreAxis::Linear => CONFIDENCE_BINS,
+            ScoreAxis::Log10 => Binning {
+                lo: LOG10_FLOOR,
+                hi: 0.0,
+                n_bins: 48,
+            },
+        }
+    }
+}
 
 /// Number of bins of the return histogram.
 pub const RETURN_BINS: usize = 40;
@@ -349,7 +425,11 @@ pub struct SelectionView {
     pub returns_selected: Vec<u32>,
     /// Return histogram: the ground-truth experts (empty without labels).
     pub returns_expert: Vec<u32>,
-    /// Confidence histogram ([`CONFIDENCE_BINS`]): all episodes (empty without a result).
+    /// Bins of the confidence histogram, in x of [`EpisodeColumns::axis`].
+    pub confidence_bins: Option<Binning>,
+    /// The axis they are on.
+    pub confidence_axis: Option<ScoreAxis>,
+    /// Confidence histogram: all episodes (empty without a result).
     pub confidence_all: Vec<u32>,
     /// Confidence histogram: the selection.
     pub confidence_selected: Vec<u32>,
@@ -374,15 +454,21 @@ impl SelectionView {
         }
         match columns.confidence {
             Some(c) => {
-                let b = CONFIDENCE_BINS;
-                b.count_into(c, |_| true, &mut self.confidence_all);
-                b.count_into(c, |i| mask[i], &mut self.confidence_selected);
+                let axis = columns.axis;
+                let b = axis.bins();
+                self.confidence_bins = Some(b);
+                self.confidence_axis = Some(axis);
+                let x = |v| axis.to_axis(v);
+                b.count_mapped_into(c, x, |_| true, &mut self.confidence_all);
+                b.count_mapped_into(c, x, |i| mask[i], &mut self.confidence_selected);
                 match columns.expert {
-                    Some(e) => b.count_into(c, |i| e[i], &mut self.confidence_expert),
+                    Some(e) => b.count_mapped_into(c, x, |i| e[i], &mut self.confidence_expert),
                     None => self.confidence_expert.clear(),
                 }
             }
             None => {
+                self.confidence_bins = None;
+                self.confidence_axis = None;
                 self.confidence_all.clear();
                 self.confidence_selected.clear();
                 self.confidence_expert.clear();
@@ -400,9 +486,42 @@ pub fn clamp_theta(theta: f64) -> f64 {
     }
 }
 
+/// The threshold that selects the `k` highest of `score` (NaN never counts): the k-th largest
+/// value, so ties at it come in too; 1.0 when `k` is 0, 0.0 when `k` reaches every finite
+/// score. The app keeps the selection's size with it when the analyst switches statistic.
+pub fn threshold_selecting(score: &[f64], k: usize) -> f64 {
+    if k == 0 {
+        return 1.0;
+    }
+    let mut finite: Vec<f64> = score.iter().copied().filter(|v| v.is_finite()).collect();
+    if k >= finite.len() {
+        return 0.0;
+    }
+    finite.sort_by(|a, b| b.total_cmp(a));
+    finite[k - 1]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_threshold_selecting_k_keeps_k_episodes() {
+        let score = [0.3, f64::NAN, 0.9, 0.01, 0.5, 0.5];
+        let count = |t: f64| score.iter().filter(|&&v| v >= t).count();
+        assert_eq!(threshold_selecting(&score, 1), 0.9);
+        assert_eq!(
+            count(threshold_selecting(&score, 2)),
+            3,
+            "a tie at the cut comes in"
+        );
+        assert_eq!(threshold_selecting(&score, 4), 0.3);
+        assert_eq!(count(threshold_selecting(&score, 4)), 4);
+        assert_eq!(threshold_selecting(&score, 5), 0.0);
+        assert_eq!(threshold_selecting(&score, 99), 0.0);
+        assert_eq!(threshold_selecting(&score, 0), 1.0);
+        assert_eq!(threshold_selecting(&[], 3), 0.0);
+    }
 
     #[test]
     fn threshold_and_overrides() {
@@ -488,6 +607,7 @@ mod tests {
             returns: &returns,
             lens: &lens,
             confidence: Some(&confidence),
+            axis: ScoreAxis::Linear,
             expert: Some(&expert),
         };
         let mut view = SelectionView::default();
@@ -528,5 +648,44 @@ mod tests {
         assert!(single.lo < 3.0 && single.hi > 3.0);
         let empty = Binning::spanning(&[], 10);
         assert_eq!((empty.lo, empty.hi), (0.0, 1.0));
+    }
+
+    #[test]
+    fn the_log_axis_spreads_small_probabilities_and_maps_back() {
+        let axis = ScoreAxis::Log10;
+        assert_eq!(axis.to_axis(1.0), 0.0);
+        assert!((axis.to_axis(0.01) + 2.0).abs() < 1e-12);
+        // Below the floor (and exactly 0) lands on the floor; NaN stays NaN.
+        assert_eq!(axis.to_axis(1e-9), -6.0);
+        assert_eq!(axis.to_axis(0.0), -6.0);
+        assert!(axis.to_axis(f64::NAN).is_nan());
+        for p in [1e-5, 3e-3, 0.01, 0.2, 0.97] {
+            assert!((axis.from_axis(axis.to_axis(p)) - p).abs() < 1e-12 * p.max(1e-3));
+        }
+        assert_eq!(axis.from_axis(5.0), 1.0, "clamped to the axis");
+        // 0.005 and 0.02 share a linear bin; the log bins tell them apart (8 a decade).
+        let (lin, log) = (ScoreAxis::Linear.bins(), axis.bins());
+        assert_eq!(lin.bin(0.005), lin.bin(0.02));
+        assert_ne!(log.bin(axis.to_axis(0.005)), log.bin(axis.to_axis(0.02)));
+        let mut counts = Vec::new();
+        log.count_mapped_into(
+            &[1e-8, 0.01, 0.5, 1.0],
+            |v| axis.to_axis(v),
+            |_| true,
+            &mut counts,
+        );
+        assert_eq!(counts.len(), 48);
+        assert_eq!(
+            (counts[0], counts[32], counts[45], counts[47]),
+            (1, 1, 1, 1)
+        );
+        assert_eq!(
+            ScoreAxis::of(crate::filter::Statistic::Min),
+            ScoreAxis::Log10
+        );
+        assert_eq!(
+            ScoreAxis::of(crate::filter::Statistic::Mean),
+            ScoreAxis::Linear
+        );
     }
 }

@@ -331,7 +331,7 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
         assert!(stdout.contains(&format!("  {name} ")), "{stdout}");
     }
     // And how well the confidence and the return rank the episodes, with the best cut.
-    for name in ["sift", "return"] {
+    for name in ["mean p", "min p", "p10 p", "return"] {
         assert!(
             stdout
                 .lines()

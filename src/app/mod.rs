@@ -105,6 +105,8 @@ pub struct SiftApp {
     pub state: AppState,
     load: Option<Job<LoadMsg>>,
     filter: Option<Job<FilterMsg>>,
+    /// The statistic the running filter selects by (its turns' scores are shown by it).
+    filter_statistic: filter::Statistic,
     export: Option<Job<ExportMsg>>,
     /// "Open in Rerun": a line for the log when done.
     rerun: Option<Job<std::result::Result<String, String>>>,
@@ -151,6 +153,7 @@ impl SiftApp {
             state,
             load: None,
             filter: None,
+            filter_statistic: filter::Statistic::Mean,
             export: None,
             rerun: None,
             pending,
@@ -432,11 +435,12 @@ impl SiftApp {
                             entered,
                             left,
                             theta,
-                            confidence,
+                            episodes,
                         } => {
                             // The views follow each finished turn.
                             if let Some(d) = &mut self.state.data {
-                                d.set_confidence(confidence);
+                                d.statistic = self.filter_statistic;
+                                d.set_scores(&episodes);
                             }
                             self.state.theta = theta;
                             self.state.recompute();
@@ -579,6 +583,32 @@ impl SiftApp {
                     let finite: Vec<f64> = c.iter().copied().filter(|v| v.is_finite()).collect();
                     s.theta = filter::adaptive_threshold(&finite, 0.96);
                     s.recompute();
+                }
+            }
+            Command::SetStatistic(statistic) => {
+                if let Some(d) = &mut s.data
+                    && d.statistic != statistic
+                {
+                    // The scales differ (a mean of 0.96 is a min of about 0.01), so the
+                    // threshold moves to keep as many episodes selected by it as before.
+                    let k = d
+                        .confidence
+                        .as_ref()
+                        .map_or(0, |c| c.iter().filter(|&&v| v >= s.theta).count());
+                    d.set_statistic(statistic);
+                    if let Some(c) = &d.confidence {
+                        s.theta = sift::selection::threshold_selecting(c, k);
+                    }
+                    s.log(
+                        Level::Info,
+                        format!(
+                            "theta_conf now applies to the {}: {:.4} keeps {k} episodes",
+                            statistic.label(),
+                            s.theta
+                        ),
+                    );
+                    s.recompute();
+                    s.sort_table();
                 }
             }
             Command::SetOverride(e, value) => {
@@ -764,6 +794,8 @@ impl SiftApp {
         config.epochs = form.epochs;
         config.max_turns = form.max_turns;
         config.seed = form.seed;
+        config.statistic = form.statistic;
+        self.filter_statistic = form.statistic;
         config.threshold = if form.adaptive {
             Threshold::Adaptive { cap: 0.96 }
         } else {
@@ -974,6 +1006,7 @@ fn save_selection(s: &AppState, path: &Path) -> Result<()> {
         Some(f) => {
             let mut f = f.clone();
             f.theta_conf = s.theta;
+            f.statistic = d.statistic;
             for e in &mut f.episodes {
                 e.selected = s
                     .selection

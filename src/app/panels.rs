@@ -6,7 +6,8 @@ use egui_extras::{Column, TableBuilder};
 use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, Points, VLine};
 
 use sift::export::ExportFormat;
-use sift::selection::CONFIDENCE_BINS;
+use sift::filter::Statistic;
+use sift::selection::ScoreAxis;
 
 use super::state::{AppState, Colouring, Command, Level, SortColumn};
 
@@ -115,24 +116,47 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     ui.heading("Threshold");
     let has_conf = state.data.as_ref().is_some_and(|d| d.confidence.is_some());
     ui.add_enabled_ui(has_conf, |ui| {
+        let current = state.data.as_ref().map_or(Statistic::Mean, |d| d.statistic);
+        ui.horizontal(|ui| {
+            ui.label("on the episode's");
+            for st in Statistic::ALL {
+                if ui
+                    .selectable_label(current == st, st.name())
+                    .on_hover_text(format!(
+                        "theta_conf applies to the {} (switching keeps the number selected)",
+                        st.label()
+                    ))
+                    .clicked()
+                    && st != current
+                {
+                    out.push(Command::SetStatistic(st));
+                }
+            }
+            ui.weak("p(expert)");
+        });
         let mut theta = state.theta;
-        let slider = ui.add(
-            egui::Slider::new(&mut theta, 0.0..=1.0)
-                .text("theta_conf")
-                .fixed_decimals(3),
-        );
+        // The min and p10 live near 0.01: a log slider gives them the same travel.
+        let slider = if ScoreAxis::of(current) == ScoreAxis::Log10 {
+            egui::Slider::new(&mut theta, 1e-6..=1.0)
+                .logarithmic(true)
+                .custom_formatter(|v, _| theta_text(v))
+        } else {
+            egui::Slider::new(&mut theta, 0.0..=1.0).fixed_decimals(3)
+        };
+        let slider = ui.add(slider.text("theta_conf"));
         if slider.changed() {
             out.push(Command::SetTheta(theta));
         }
         ui.horizontal(|ui| {
             let mut t = state.theta;
+            let speed = if t < 0.1 { 0.0001 } else { 0.001 };
             let label = ui.label("theta");
             if ui
                 .add(
                     egui::DragValue::new(&mut t)
                         .range(0.0..=1.0)
-                        .speed(0.001)
-                        .fixed_decimals(3),
+                        .speed(speed)
+                        .custom_formatter(|v, _| theta_text(v)),
                 )
                 .labelled_by(label.id)
                 .changed()
@@ -175,6 +199,17 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     });
     if !state.overrides.is_empty() && ui.button("Clear overrides").clicked() {
         out.push(Command::ClearOverrides);
+    }
+}
+
+/// A threshold as the analyst reads it: three decimals, or three significant digits below 0.1
+/// (a min p cut of 0.0123 is not 0.012).
+fn theta_text(theta: f64) -> String {
+    if theta >= 0.1 || theta == 0.0 {
+        format!("{theta:.3}")
+    } else {
+        let decimals = (2.0 - theta.log10().floor()).clamp(3.0, 8.0) as usize;
+        format!("{theta:.decimals$}")
     }
 }
 
@@ -276,27 +311,35 @@ pub fn return_histogram_ui(ui: &mut Ui, state: &AppState) {
 /// The confidence histogram; theta_conf is a line the user drags (or clicks) on the plot.
 pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
     let s = &state.selection;
-    if s.confidence_all.is_empty() {
+    let (Some(b), Some(axis)) = (s.confidence_bins, s.confidence_axis) else {
         ui.centered_and_justified(|ui| ui.weak("No confidences: run the filter or open a result."));
         state.theta_handle = None;
         return;
-    }
-    let b = CONFIDENCE_BINS;
+    };
+    let (x_lo, x_hi) = axis.range();
     let w = b.width();
     let centre = |i| b.centre(i);
     let theta = state.theta;
+    let statistic = state
+        .data
+        .as_ref()
+        .map_or(Statistic::Mean, |d| d.statistic)
+        .label();
     let label_mode = state.colouring == Colouring::Label && !s.confidence_expert.is_empty();
     let response = Plot::new("confidence_histogram")
         .legend(Legend::default())
-        .x_axis_label("confidence = mean p(expert)  (drag to set theta_conf)")
+        .x_axis_label(format!(
+            "confidence = {statistic}  (drag to set theta_conf)"
+        ))
+        .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
         .y_axis_label("episodes")
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
         .allow_boxed_zoom(false)
         .allow_double_click_reset(false)
-        .include_x(0.0)
-        .include_x(1.0)
+        .include_x(x_lo)
+        .include_x(x_hi)
         .include_y(0.0)
         .show(ui, |plot_ui| {
             histogram_bars(
@@ -311,27 +354,31 @@ pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Comm
                 w,
             );
             plot_ui.vline(
-                VLine::new(format!("theta_conf {theta:.3}"), theta)
-                    .color(palette::THETA)
-                    .width(2.5),
+                VLine::new(
+                    format!("theta_conf {}", theta_text(theta)),
+                    axis.to_axis(theta),
+                )
+                .color(palette::THETA)
+                .width(2.5),
             );
             let r = plot_ui.response();
             let dragging = r.dragged() || r.clicked() || r.drag_started() || r.drag_stopped();
             let new_theta = if dragging {
-                plot_ui.pointer_coordinate().map(|p| p.x.clamp(0.0, 1.0))
+                plot_ui.pointer_coordinate().map(|p| axis.from_axis(p.x))
             } else {
                 None
             };
             let t = plot_ui.transform();
-            let x0 = t.position_from_point_x(0.0);
-            let x1 = t.position_from_point_x(1.0);
+            let x0 = t.position_from_point_x(x_lo);
+            let x1 = t.position_from_point_x(x_hi);
             (new_theta, x0, x1)
         });
     let (new_theta, x0, x1) = response.inner;
     state.theta_handle = Some(super::state::ThetaHandle {
-        x_at_0: x0,
-        x_at_1: x1,
+        x_at_lo: x0,
+        x_at_hi: x1,
         y_mid: response.response.rect.center().y,
+        axis,
     });
     if let Some(t) = new_theta
         && (t - theta).abs() > f64::EPSILON
@@ -343,6 +390,21 @@ pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Comm
     }
 }
 
+/// A tick label of a confidence axis: the probability, as a power of ten on the log axis.
+fn axis_tick(axis: ScoreAxis, x: f64) -> String {
+    match axis {
+        ScoreAxis::Linear => {
+            let s = format!("{x:.3}");
+            s.trim_end_matches('0').trim_end_matches('.').to_owned()
+        }
+        ScoreAxis::Log10 if (x - x.round()).abs() < 1e-9 => match x.round() as i32 {
+            0 => "1".to_owned(),
+            k => format!("1e{k}"),
+        },
+        ScoreAxis::Log10 => format!("{:.0e}", 10f64.powf(x)),
+    }
+}
+
 /// Return against confidence, one point per episode, coloured by selection or label.
 pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     let Some(data) = &state.data else { return };
@@ -350,13 +412,15 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         ui.centered_and_justified(|ui| ui.weak("No confidences to plot."));
         return;
     };
+    let axis = ScoreAxis::of(data.statistic);
+    let (x_lo, x_hi) = axis.range();
     let mut groups: [Vec<[f64; 2]>; 2] = [Vec::new(), Vec::new()];
     for (i, (&c, &r)) in conf.iter().zip(&data.returns).enumerate() {
         let hot = match (state.colouring, &data.expert) {
             (Colouring::Label, Some(e)) => e[i],
             _ => state.selection.mask.get(i).copied().unwrap_or(false),
         };
-        groups[usize::from(hot)].push([c, r]);
+        groups[usize::from(hot)].push([axis.to_axis(c), r]);
     }
     let (names, colours) = match (state.colouring, &data.expert) {
         (Colouring::Label, Some(_)) => (
@@ -371,10 +435,11 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     let focus = state.playback.episode;
     let response = Plot::new("scatter")
         .legend(Legend::default().position(egui_plot::Corner::RightBottom))
-        .x_axis_label("confidence")
+        .x_axis_label(data.statistic.label())
+        .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
         .y_axis_label("return")
-        .include_x(0.0)
-        .include_x(1.0)
+        .include_x(x_lo)
+        .include_x(x_hi)
         .show(ui, |plot_ui| {
             for k in 0..2 {
                 plot_ui.points(
@@ -387,7 +452,7 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 plot_ui.points(
                     Points::new(
                         "focused",
-                        PlotPoints::from(vec![[conf[e], data.returns[e]]]),
+                        PlotPoints::from(vec![[axis.to_axis(conf[e]), data.returns[e]]]),
                     )
                     .color(Color32::WHITE)
                     .radius(5.0)
@@ -395,7 +460,7 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 );
             }
             plot_ui.vline(
-                VLine::new("theta_conf", state.theta)
+                VLine::new("theta_conf", axis.to_axis(state.theta))
                     .color(palette::THETA)
                     .width(2.0),
             );
@@ -414,7 +479,10 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
             .iter()
             .zip(&data.returns)
             .enumerate()
-            .map(|(i, (&c, &r))| (i, ((c - p.x) / sx).powi(2) + ((r - p.y) / sy).powi(2)))
+            .map(|(i, (&c, &r))| {
+                let x = axis.to_axis(c);
+                (i, ((x - p.x) / sx).powi(2) + ((r - p.y) / sy).powi(2))
+            })
             .min_by(|a, b| a.1.total_cmp(&b.1));
         if let Some((i, _)) = nearest {
             out.push(Command::Focus(i));
@@ -472,7 +540,7 @@ pub fn table_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
                 (SortColumn::Return, "return"),
                 (SortColumn::Length, "steps"),
                 (SortColumn::Success, "success"),
-                (SortColumn::Confidence, "confidence"),
+                (SortColumn::Confidence, "mean p"),
                 (SortColumn::Min, "min p"),
                 (SortColumn::Label, "label"),
                 (SortColumn::Selected, "selected"),
@@ -503,7 +571,7 @@ pub fn table_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
                 });
                 row.col(|ui| {
                     if has_conf {
-                        let c = data.confidence.as_ref().map_or(f64::NAN, |c| c[e]);
+                        let c = data.confidence_mean.as_ref().map_or(f64::NAN, |c| c[e]);
                         ui.label(format!("{c:.4}"));
                     } else {
                         ui.weak("–");
@@ -703,6 +771,13 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                         .speed(0.01)
                         .prefix("theta "),
                 );
+            });
+            ui.horizontal(|ui| {
+                ui.label("select by");
+                for st in Statistic::ALL {
+                    ui.radio_value(&mut f.statistic, st, st.name())
+                        .on_hover_text(st.label());
+                }
             });
             ui.checkbox(
                 &mut f.real_negatives,

@@ -10,10 +10,10 @@ use sift::dataset::labels::Labels;
 use sift::dataset::stats::episode_stats;
 use sift::dataset::{FieldName, Task};
 use sift::export::ExportFormat;
-use sift::filter::FilterResult;
+use sift::filter::{EpisodeScore, FilterResult, Statistic};
 use sift::formats::result::{LoadedResult, read_result, result_sidecar};
 use sift::formats::{self, ReadOptions};
-use sift::selection::{EpisodeColumns, Overrides, RankingQuality, SelectionView};
+use sift::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis, SelectionView};
 use sift::symmetry::{Rotation, Symmetry};
 use sift::{Dataset, LayoutKind};
 
@@ -39,9 +39,15 @@ pub struct DatasetView {
     pub labels: Option<Labels>,
     /// Where the labels came from.
     pub labels_path: Option<PathBuf>,
-    /// Classifier confidence per episode, when a result is loaded or a filter ran.
+    /// The score theta_conf applies to, per episode, when a result is loaded or a filter ran:
+    /// a copy of the column of [`DatasetView::statistic`].
     pub confidence: Option<Vec<f64>>,
-    /// Min and 10th percentile of p(expert) per episode (filter results only).
+    /// Which statistic of p(expert) `confidence` is (the result's, until the analyst picks
+    /// another).
+    pub statistic: Statistic,
+    /// Mean p(expert) per episode (filter results only).
+    pub confidence_mean: Option<Vec<f64>>,
+    /// Minimum p(expert) per episode.
     pub confidence_min: Option<Vec<f64>>,
     /// 10th percentile.
     pub confidence_p10: Option<Vec<f64>>,
@@ -118,6 +124,8 @@ impl DatasetView {
             labels,
             labels_path,
             confidence: None,
+            statistic: Statistic::Mean,
+            confidence_mean: None,
             confidence_min: None,
             confidence_p10: None,
             ranking: None,
@@ -148,6 +156,7 @@ impl DatasetView {
             None => {
                 // A minimal selection: no scores, only what it selects.
                 self.confidence = None;
+                self.confidence_mean = None;
                 self.confidence_min = None;
                 self.confidence_p10 = None;
                 self.step_probabilities = None;
@@ -162,28 +171,42 @@ impl DatasetView {
     /// Takes a filter result (from a file or a run in the app): the per-episode columns are
     /// derived from its episode scores, in one place.
     pub fn set_filter(&mut self, result: FilterResult, step_probabilities: Option<Vec<f32>>) {
+        self.statistic = result.statistic;
+        self.set_scores(&result.episodes);
+        self.step_probabilities = step_probabilities.map(Arc::new);
+        self.stored_selection = None;
+        self.filter = Some(result);
+    }
+
+    /// Takes the episode scores (a result, or a filter turn in the app) and what follows.
+    pub fn set_scores(&mut self, episodes: &[EpisodeScore]) {
         let first = self.ds.origin().first_episode;
-        let column = |get: fn(&sift::filter::EpisodeScore) -> f64| {
+        let column = |get: fn(&EpisodeScore) -> f64| {
             let mut v = vec![f64::NAN; self.ds.n_episodes()];
-            for e in &result.episodes {
+            for e in episodes {
                 if let Some(i) = e.index.checked_sub(first).filter(|&i| i < v.len()) {
                     v[i] = get(e);
                 }
             }
             v
         };
-        self.confidence = Some(column(|e| e.confidence));
+        self.confidence_mean = Some(column(|e| e.confidence));
         self.confidence_min = Some(column(|e| e.min));
         self.confidence_p10 = Some(column(|e| e.p10));
-        self.step_probabilities = step_probabilities.map(Arc::new);
-        self.stored_selection = None;
-        self.filter = Some(result);
-        self.refresh_ranking();
+        self.set_statistic(self.statistic);
     }
 
-    /// Sets the per-episode confidence (a filter turn in the app) and what follows from it.
-    pub fn set_confidence(&mut self, confidence: Vec<f64>) {
-        self.confidence = Some(confidence);
+    /// Makes `statistic` the score theta_conf applies to (when the result has scores).
+    pub fn set_statistic(&mut self, statistic: Statistic) {
+        self.statistic = statistic;
+        let column = match statistic {
+            Statistic::Mean => &self.confidence_mean,
+            Statistic::Min => &self.confidence_min,
+            Statistic::P10 => &self.confidence_p10,
+        };
+        if column.is_some() {
+            self.confidence = column.clone();
+        }
         self.refresh_ranking();
     }
 
@@ -201,6 +224,7 @@ impl DatasetView {
             returns: &self.returns,
             lens: &self.lens,
             confidence: self.confidence.as_deref(),
+            axis: ScoreAxis::of(self.statistic),
             expert: self.expert.as_deref(),
         }
     }
@@ -387,6 +411,8 @@ pub struct FilterForm {
     pub real_negatives: bool,
     /// theta_conf of the run (when not adaptive).
     pub theta: f64,
+    /// The statistic of p(expert) the run's threshold applies to.
+    pub statistic: Statistic,
     /// Seed.
     pub seed: u64,
 }
@@ -399,6 +425,7 @@ impl Default for FilterForm {
             adaptive: false,
             real_negatives: true,
             theta: 0.5,
+            statistic: Statistic::Mean,
             seed: 0,
         }
     }
@@ -492,19 +519,23 @@ pub struct AppState {
 /// Where the confidence plot maps theta on screen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ThetaHandle {
-    /// Screen x of confidence 0 and 1.
-    pub x_at_0: f32,
-    /// Screen x of confidence 1.
-    pub x_at_1: f32,
+    /// Screen x of the axis' low end (confidence 0, or 1e-6 on the log axis).
+    pub x_at_lo: f32,
+    /// Screen x of its high end (confidence 1).
+    pub x_at_hi: f32,
     /// A screen y inside the plot.
     pub y_mid: f32,
+    /// How confidences map onto the plot's x.
+    pub axis: ScoreAxis,
 }
 
 impl ThetaHandle {
     /// Screen x of a confidence.
     #[cfg(test)]
     pub fn x_of(&self, confidence: f64) -> f32 {
-        self.x_at_0 + (self.x_at_1 - self.x_at_0) * confidence as f32
+        let (lo, hi) = self.axis.range();
+        let t = (self.axis.to_axis(confidence) - lo) / (hi - lo);
+        self.x_at_lo + (self.x_at_hi - self.x_at_lo) * t as f32
     }
 }
 
@@ -559,7 +590,9 @@ impl AppState {
                 SortColumn::Return => (data.returns[i], String::new()),
                 SortColumn::Length => (data.lens[i] as f64, String::new()),
                 SortColumn::Success => (f64::from(u8::from(data.success[i])), String::new()),
-                SortColumn::Confidence => (f64_key(data.confidence.as_ref(), i), String::new()),
+                SortColumn::Confidence => {
+                    (f64_key(data.confidence_mean.as_ref(), i), String::new())
+                }
                 SortColumn::Min => (f64_key(data.confidence_min.as_ref(), i), String::new()),
                 SortColumn::Label => (
                     0.0,
@@ -619,6 +652,8 @@ pub enum Command {
     SetTheta(f64),
     /// Set theta_conf to the valley of the confidence histogram.
     AdaptiveTheta,
+    /// Apply theta_conf to another statistic of p(expert), keeping the number selected.
+    SetStatistic(Statistic),
     /// Force an episode in (`Some(true)`), out (`Some(false)`) or back to the threshold (`None`).
     SetOverride(usize, Option<bool>),
     /// Drop every override.

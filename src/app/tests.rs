@@ -212,8 +212,8 @@ fn overrides_and_table_sorting() {
     h.run_steps(2);
     assert!(h.state().state.selection.mask[5]);
     assert_eq!(h.state().state.selection.summary.episodes, 1);
-    // Sort by confidence, best first.
-    h.get_by_label("confidence").click();
+    // Sort by the mean confidence, best first.
+    h.get_by_label("mean p").click();
     h.run_steps(2);
     let app = h.state();
     let conf = confidence(app);
@@ -322,6 +322,70 @@ fn saving_the_selection_keeps_theta_and_overrides() {
     let app = h2.state();
     assert_eq!(app.state.theta, 0.9);
     assert_eq!(app.state.overrides.get(&2), Some(&true));
+    assert_eq!(app.state.selection.mask, before);
+}
+
+#[test]
+fn switching_to_the_min_keeps_the_count_and_the_log_axis_drags_and_saves() {
+    use sift::filter::Statistic;
+    let dir = tempfile::tempdir().unwrap();
+    let saved = dir.path().join("by-min.json");
+    let mut h = loaded_sample();
+    h.state_mut().push(Command::SetTheta(0.5));
+    h.run_steps(2);
+    let k = h.state().state.selection.summary.episodes;
+    assert!(k > 0 && k < 40, "{k}");
+    h.state_mut().push(Command::SetStatistic(Statistic::Min));
+    // The plot's bounds follow the new axis over a few frames.
+    h.run_steps(6);
+    let app = h.state();
+    let data = app.state.data.as_ref().unwrap();
+    assert_eq!(data.statistic, Statistic::Min);
+    assert_eq!(
+        data.confidence, data.confidence_min,
+        "theta applies to the min"
+    );
+    assert_eq!(app.state.selection.summary.episodes, k, "same count");
+    assert_eq!(app.state.selection.confidence_all.len(), 48, "log bins");
+    assert_eq!(app.state.selection, core_view(app));
+    // The histogram's x is log10 p: drag theta to 0.01 and it lands near it.
+    let handle = app
+        .state
+        .theta_handle
+        .expect("the confidence plot is drawn");
+    assert_eq!(handle.axis, sift::selection::ScoreAxis::Log10);
+    let start = egui::pos2(handle.x_of(app.state.theta), handle.y_mid);
+    let end = egui::pos2(handle.x_of(0.01), handle.y_mid);
+    h.hover_at(start);
+    h.step();
+    h.drag_at(start);
+    h.step();
+    for k in 1..=5 {
+        h.hover_at(start + (end - start) * (k as f32 / 5.0));
+        h.step();
+    }
+    h.drop_at(end);
+    h.step();
+    let theta = h.state().state.theta;
+    assert!((theta.log10() + 2.0).abs() < 0.05, "theta {theta}");
+    let expected = confidence(h.state())
+        .iter()
+        .filter(|&&c| c >= theta)
+        .count();
+    assert_eq!(h.state().state.selection.summary.episodes, expected);
+    // Saved and reopened, the selection is still by the min.
+    h.state_mut().push(Command::SaveResult(saved.clone()));
+    h.run_steps(2);
+    let before = h.state().state.selection.mask.clone();
+    let mut h2 = harness(Some(LoadRequest {
+        dataset: sample(),
+        result: Some(saved),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h2, "the reload", |a| a.state.data.is_some());
+    let app = h2.state();
+    assert_eq!(app.state.data.as_ref().unwrap().statistic, Statistic::Min);
+    assert_eq!(app.state.theta, theta);
     assert_eq!(app.state.selection.mask, before);
 }
 

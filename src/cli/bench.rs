@@ -113,6 +113,7 @@ fn bench_select(args: &SelectArgs) -> SelectReport {
         returns: &returns,
         lens: &lens,
         confidence: Some(&confidence),
+        axis: sift::selection::ScoreAxis::Linear,
         expert: Some(&expert),
     };
     let mut overrides = sift::selection::Overrides::new();

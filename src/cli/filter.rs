@@ -7,7 +7,9 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use sift::filter::{self, EpochSize, FilterConfig, NegativeMix, Progress, SeedRule, Threshold};
+use sift::filter::{
+    self, EpochSize, FilterConfig, NegativeMix, Progress, SeedRule, Statistic, Threshold,
+};
 use sift::selection::{Confusion, RankingQuality};
 
 use super::DatasetArgs;
@@ -28,6 +30,27 @@ pub enum EpochSizeArg {
     Winners,
     /// Every positive transition once as a positive (n_positive / (batch / 2) steps).
     EveryPositive,
+}
+
+/// The per-episode statistic the threshold applies to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StatisticArg {
+    /// The mean p(expert) over the episode (the paper's confidence).
+    Mean,
+    /// The minimum p(expert) over the episode.
+    Min,
+    /// The 10th percentile of p(expert) over the episode.
+    P10,
+}
+
+impl From<StatisticArg> for Statistic {
+    fn from(s: StatisticArg) -> Self {
+        match s {
+            StatisticArg::Mean => Statistic::Mean,
+            StatisticArg::Min => Statistic::Min,
+            StatisticArg::P10 => Statistic::P10,
+        }
+    }
 }
 
 /// Arguments of `sift filter`.
@@ -64,6 +87,10 @@ pub struct FilterArgs {
     /// Maximum number of turns.
     #[arg(long)]
     max_turns: Option<usize>,
+    /// The per-episode statistic of p(expert) that theta_conf applies to. Its thresholds live
+    /// on their own scale, so min and p10 need --theta (or --adaptive).
+    #[arg(long, value_enum, default_value = "mean")]
+    statistic: StatisticArg,
     /// Choose theta_conf each turn from the valley of the confidence histogram (capped at 0.96).
     #[arg(long, conflicts_with = "theta")]
     adaptive: bool,
@@ -113,6 +140,15 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         NegativesArg::Winners => NegativeMix::winners(),
         NegativesArg::Paper => NegativeMix::paper(),
     };
+    config.statistic = args.statistic.into();
+    if config.statistic != Statistic::Mean && args.theta.is_none() && !args.adaptive {
+        anyhow::bail!(
+            "--statistic {} needs --theta (or --adaptive): the default theta_conf is a threshold \
+             on the mean, and the {} of an expert episode is far lower (docs/RESULTS.md)",
+            config.statistic.name(),
+            config.statistic.label()
+        );
+    }
     if let Some(theta) = args.theta {
         config.threshold = Threshold::Fixed { theta };
     }
@@ -175,11 +211,12 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     )?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
     outln!(
-        "{}: {} of {} episodes selected at theta_conf {} after {} turns; wrote {}",
+        "{}: {} of {} episodes selected at theta_conf {} ({}) after {} turns; wrote {}",
         ds.origin().path.display(),
         n_selected,
         ds.n_episodes(),
         result.theta_conf,
+        result.config.statistic.label(),
         result.turns.len(),
         args.output.out.display()
     );
@@ -222,7 +259,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         outln!("with hindsight (the labels choosing the threshold):");
         // The confidence (mean p), the other episode statistics of p, and the return.
         for (name, score) in [
-            ("sift", column(|e| e.confidence)),
+            ("mean p", column(|e| e.confidence)),
             ("min p", column(|e| e.min)),
             ("p10 p", column(|e| e.p10)),
             ("return", returns),

@@ -123,6 +123,48 @@ impl EpochSize {
     }
 }
 
+/// Which per-episode summary of the per-step p(expert) the threshold applies to.
+///
+/// The paper selects by the mean. The minimum asks that *no* step of the episode looks
+/// unlike the positives: a weak policy's episode can look expert for most of its steps (the
+/// same start, a similar approach) and give itself away in a few, which a mean over 750 steps
+/// hides. On the push sets the minimum ranks the labelled experts better than the mean
+/// (docs/RESULTS.md, session 7); its thresholds live on a different scale (about 0.01, not 0.96).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Statistic {
+    /// The mean over the episode's steps (the paper's confidence).
+    #[default]
+    Mean,
+    /// The minimum over its steps.
+    Min,
+    /// The 10th percentile over its steps.
+    P10,
+}
+
+impl Statistic {
+    /// Every statistic, in the order menus list them.
+    pub const ALL: [Statistic; 3] = [Statistic::Mean, Statistic::Min, Statistic::P10];
+
+    /// The short name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Statistic::Mean => "mean",
+            Statistic::Min => "min",
+            Statistic::P10 => "p10",
+        }
+    }
+
+    /// What it is, for labels: "mean p(expert)".
+    pub fn label(self) -> &'static str {
+        match self {
+            Statistic::Mean => "mean p(expert)",
+            Statistic::Min => "min p(expert)",
+            Statistic::P10 => "10th-percentile p(expert)",
+        }
+    }
+}
+
 /// How the selection threshold is chosen each turn.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -177,6 +219,10 @@ pub struct FilterConfig {
     pub min_steps_per_turn: usize,
     /// Threshold rule.
     pub threshold: Threshold,
+    /// The per-episode statistic the threshold applies to (files written before it existed
+    /// selected by the mean).
+    #[serde(default)]
+    pub statistic: Statistic,
     /// Maximum number of turns.
     pub max_turns: usize,
     /// Classifiers per turn; the episode confidence averages their p(expert) (paper: 1; the
@@ -212,6 +258,7 @@ impl FilterConfig {
                     Task::Lift => 0.95,
                 },
             },
+            statistic: Statistic::Mean,
             max_turns: 5,
             ensemble: 1,
             seed: 0,

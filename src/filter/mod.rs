@@ -1,6 +1,6 @@
 //! The expert filter (TRIFINGER.md section 7): seed positives, synthetic negatives, a
-//! state-action classifier, per-episode confidence = mean p(expert), a threshold, repeated until
-//! the selection settles.
+//! state-action classifier, per-episode confidence = mean p(expert) (or, as a variant, its
+//! minimum or 10th percentile), a threshold, repeated until the selection settles.
 //!
 //! Work in progress (issue 4): the paper's and the winners' recipe with a fixed or adaptive
 //! threshold. The run is pure, seeded and cancellable, and reports progress through a callback.
@@ -8,7 +8,7 @@
 pub mod config;
 pub mod run;
 
-pub use config::{EpochSize, FilterConfig, NegativeMix, SeedRule, Threshold};
+pub use config::{EpochSize, FilterConfig, NegativeMix, SeedRule, Statistic, Threshold};
 pub use run::{
     EpisodeScore, FilterOutcome, FilterResult, Progress, TurnSummary, adaptive_threshold, run,
     top_fraction,

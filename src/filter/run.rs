@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{FilterConfig, SeedRule, Threshold};
+use super::config::{FilterConfig, SeedRule, Statistic, Threshold};
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
 use crate::dataset::stats::episode_stats;
@@ -48,9 +48,9 @@ pub enum Progress {
         left: usize,
         /// The threshold used in this turn.
         theta: f64,
-        /// Each episode's confidence after this turn (dataset order), so a viewer can update
-        /// before the run ends.
-        confidence: Vec<f64>,
+        /// Each episode's scores after this turn (dataset order; `selected` by this turn's
+        /// threshold), so a viewer can update before the run ends.
+        episodes: Vec<EpisodeScore>,
     },
 }
 
@@ -87,6 +87,17 @@ pub struct EpisodeScore {
     pub selected: bool,
 }
 
+impl EpisodeScore {
+    /// The value of one statistic.
+    pub fn statistic(&self, statistic: Statistic) -> f64 {
+        match statistic {
+            Statistic::Mean => self.confidence,
+            Statistic::Min => self.min,
+            Statistic::P10 => self.p10,
+        }
+    }
+}
+
 /// Return baselines, computed alongside.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Baselines {
@@ -109,6 +120,10 @@ pub struct FilterResult {
     pub seed: u64,
     /// The threshold of the last turn.
     pub theta_conf: f64,
+    /// The per-episode statistic `theta_conf` and `selected` apply to: the config's, unless an
+    /// analyst chose another in the app and saved (files written before it existed: the mean).
+    #[serde(default)]
+    pub statistic: Statistic,
     /// One entry per turn.
     pub turns: Vec<TurnSummary>,
     /// One entry per episode, in file order.
@@ -262,18 +277,34 @@ fn score_transitions(net: &ConcatNet, ds: &Dataset) -> Vec<f32> {
     p
 }
 
-/// Mean, minimum and 10th percentile of each episode's per-step probabilities.
-fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<(f64, f64, f64)> {
+/// Mean, minimum and 10th percentile of each episode's per-step probabilities (file indices,
+/// not yet selected).
+fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<EpisodeScore> {
+    let first = ds.origin().first_episode;
+    let mut sorted = Vec::new();
     ds.episodes()
         .iter()
-        .map(|ep| {
+        .enumerate()
+        .map(|(e, ep)| {
             let steps = &p[ep.rows()];
             let mean = steps.iter().map(|&v| f64::from(v)).sum::<f64>() / steps.len().max(1) as f64;
-            let mut sorted = steps.to_vec();
+            sorted.clear();
+            sorted.extend_from_slice(steps);
             sorted.sort_by(f32::total_cmp);
             let min = f64::from(sorted.first().copied().unwrap_or(0.0));
-            let p10 = f64::from(sorted[(sorted.len().saturating_sub(1)) / 10]);
-            (mean, min, p10)
+            let p10 = f64::from(
+                sorted
+                    .get(sorted.len().saturating_sub(1) / 10)
+                    .copied()
+                    .unwrap_or(0.0),
+            );
+            EpisodeScore {
+                index: first + e,
+                confidence: mean,
+                min,
+                p10,
+                selected: false,
+            }
         })
         .collect()
 }
@@ -556,7 +587,7 @@ fn run_on_pool(
         ));
     }
     let mut turns = Vec::new();
-    let mut scores: Vec<(f64, f64, f64)> = Vec::new();
+    let mut scores: Vec<EpisodeScore> = Vec::new();
     let mut step_p = Vec::new();
     for turn in 0..config.max_turns.max(1) {
         progress(Progress::Turn {
@@ -572,10 +603,12 @@ fn run_on_pool(
         };
         // The least confident episodes of the previous turn (lowest returns at turn 0), never
         // a positive one.
+        // Ranked by the mean whatever the selection statistic: the bottom of a minimum is a
+        // crowd of near-zero values whose order is noise.
         let ranking: Vec<f64> = if scores.is_empty() {
             returns.clone()
         } else {
-            scores.iter().map(|s| s.0).collect()
+            scores.iter().map(|s| s.confidence).collect()
         };
         let n_neg = (ds.n_episodes() as f64 * config.low_confidence_fraction).floor() as usize;
         let mut by_rank: Vec<usize> = (0..ds.n_episodes()).collect();
@@ -627,12 +660,18 @@ fn run_on_pool(
         }
         scores = episode_scores(ds, &p_sum);
         step_p = p_sum;
+        let statistic: Vec<f64> = scores
+            .iter()
+            .map(|s| s.statistic(config.statistic))
+            .collect();
         if let Threshold::Adaptive { cap } = config.threshold {
-            let confidences: Vec<f64> = scores.iter().map(|s| s.0).collect();
-            theta = adaptive_threshold(&confidences, cap);
+            theta = adaptive_threshold(&statistic, cap);
+        }
+        for (s, &v) in scores.iter_mut().zip(&statistic) {
+            s.selected = v >= theta;
         }
         let selected: Vec<usize> = (0..ds.n_episodes())
-            .filter(|&e| scores[e].0 >= theta)
+            .filter(|&e| scores[e].selected)
             .collect();
         let kept = selected.iter().filter(|&&e| is_positive[e]).count();
         let (entered, left) = (selected.len() - kept, positives.len() - kept);
@@ -642,7 +681,7 @@ fn run_on_pool(
             entered,
             left,
             theta,
-            confidence: scores.iter().map(|s| s.0).collect(),
+            episodes: scores.clone(),
         });
         turns.push(TurnSummary {
             n_positive: positives.len(),
@@ -659,17 +698,7 @@ fn run_on_pool(
         positives = selected;
     }
     let first = ds.origin().first_episode;
-    let episodes = scores
-        .iter()
-        .enumerate()
-        .map(|(e, &(confidence, min, p10))| EpisodeScore {
-            index: first + e,
-            confidence,
-            min,
-            p10,
-            selected: confidence >= theta,
-        })
-        .collect();
+    let episodes = scores;
     let offset = |v: Vec<usize>| v.into_iter().map(|e| e + first).collect();
     let result = FilterResult {
         version: RESULT_VERSION,
@@ -677,6 +706,7 @@ fn run_on_pool(
         config: config.clone(),
         seed: config.seed,
         theta_conf: theta,
+        statistic: config.statistic,
         turns,
         episodes,
         baselines: Baselines {

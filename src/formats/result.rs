@@ -44,7 +44,7 @@ pub struct LoadedResult {
     pub filter: Option<FilterResult>,
     /// Selected as stored, per dataset episode.
     pub selected: Vec<bool>,
-    /// Confidence per dataset episode (filter results only).
+    /// Confidence (mean p(expert)) per dataset episode (filter results only).
     pub confidence: Option<Vec<f64>>,
     /// The stored threshold.
     pub theta_conf: Option<f64>,
@@ -139,12 +139,14 @@ pub fn parse_result(path: &Path, bytes: &[u8], ds: &Dataset) -> Result<LoadedRes
         let mut confidence = vec![f64::NAN; n];
         for (k, e) in result.episodes.iter().enumerate() {
             let field = format!("episodes[{k}]");
-            if !(0.0..=1.0).contains(&e.confidence) {
-                return Err(bad(
-                    path,
-                    format!("{field}.confidence"),
-                    format!("{} is not a probability", e.confidence),
-                ));
+            for (name, v) in [("confidence", e.confidence), ("min", e.min), ("p10", e.p10)] {
+                if !(0.0..=1.0).contains(&v) {
+                    return Err(bad(
+                        path,
+                        format!("{field}.{name}"),
+                        format!("{v} is not a probability"),
+                    ));
+                }
             }
             if let Some(i) = to_dataset_index(path, ds, format!("{field}.index"), e.index)? {
                 if std::mem::replace(&mut seen[i], true) {
