@@ -795,6 +795,7 @@ impl SiftApp {
         config.max_turns = form.max_turns;
         config.seed = form.seed;
         config.statistic = form.statistic;
+        config.max_growth = form.max_growth;
         self.filter_statistic = form.statistic;
         config.threshold = if form.adaptive {
             Threshold::Adaptive { cap: 0.96 }

@@ -763,21 +763,40 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     .labelled_by(label.id);
             });
             ui.horizontal(|ui| {
-                ui.checkbox(&mut f.adaptive, "adaptive");
-                ui.add_enabled(
-                    !f.adaptive,
-                    egui::DragValue::new(&mut f.theta)
-                        .range(0.0..=1.0)
-                        .speed(0.01)
-                        .prefix("theta "),
-                );
-            });
-            ui.horizontal(|ui| {
                 ui.label("select by");
                 for st in Statistic::ALL {
                     ui.radio_value(&mut f.statistic, st, st.name())
                         .on_hover_text(st.label());
                 }
+            });
+            ui.horizontal(|ui| {
+                ui.checkbox(&mut f.adaptive, "adaptive");
+                let speed = if f.theta < 0.1 { 0.0005 } else { 0.01 };
+                ui.add_enabled(
+                    !f.adaptive,
+                    egui::DragValue::new(&mut f.theta)
+                        .range(0.0..=1.0)
+                        .speed(speed)
+                        .custom_formatter(|v, _| theta_text(v))
+                        .prefix("theta "),
+                );
+            });
+            ui.horizontal(|ui| {
+                let mut capped = f.max_growth.is_some();
+                ui.checkbox(&mut capped, "cap growth").on_hover_text(
+                    "The positives may grow by at most this factor a turn (the most \
+                         confident of the selection): a guard against self-training running away",
+                );
+                let mut g = f.max_growth.unwrap_or(2.0);
+                ui.add_enabled(
+                    capped,
+                    egui::DragValue::new(&mut g)
+                        .range(1.0..=10.0)
+                        .speed(0.05)
+                        .fixed_decimals(2)
+                        .prefix("x "),
+                );
+                f.max_growth = capped.then_some(g);
             });
             ui.checkbox(
                 &mut f.real_negatives,

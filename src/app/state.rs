@@ -413,6 +413,8 @@ pub struct FilterForm {
     pub theta: f64,
     /// The statistic of p(expert) the run's threshold applies to.
     pub statistic: Statistic,
+    /// The positives may grow by at most this factor a turn (`None`: no cap).
+    pub max_growth: Option<f64>,
     /// Seed.
     pub seed: u64,
 }
@@ -424,8 +426,10 @@ impl Default for FilterForm {
             max_turns: 5,
             adaptive: false,
             real_negatives: true,
-            theta: 0.5,
-            statistic: Statistic::Mean,
+            // The recipe measured best on the push sets (docs/RESULTS.md, session 7).
+            theta: 0.01,
+            statistic: Statistic::Min,
+            max_growth: Some(2.0),
             seed: 0,
         }
     }

@@ -425,7 +425,9 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     let mut form = h.state().state.filter_form.clone();
     form.epochs = 1;
     form.max_turns = 2;
-    form.theta = 0.5;
+    // The form's recipe: by the min, growth capped.
+    assert_eq!(form.statistic, sift::filter::Statistic::Min);
+    assert_eq!(form.max_growth, Some(2.0));
     h.state_mut().push(Command::EditFilter(form));
     h.run_steps(2);
     let before = h.state().state.data.as_ref().unwrap().confidence.clone();
@@ -442,6 +444,14 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     assert!(log.iter().any(|l| l.starts_with("filter done")), "{log:?}");
     let data = app.state.data.as_ref().unwrap();
     assert_ne!(data.confidence, before, "new confidences");
+    assert_eq!(data.statistic, sift::filter::Statistic::Min);
+    assert_eq!(
+        data.confidence, data.confidence_min,
+        "the slider is on the min"
+    );
+    let result = data.filter.as_ref().unwrap();
+    assert_eq!(result.config.max_growth, Some(2.0));
+    assert_eq!(result.statistic, sift::filter::Statistic::Min);
     assert_eq!(data.step_probabilities.as_ref().unwrap().len(), 30_000);
     assert_eq!(app.state.selection, core_view(app));
 }

@@ -87,6 +87,10 @@ pub struct FilterArgs {
     /// Maximum number of turns.
     #[arg(long)]
     max_turns: Option<usize>,
+    /// Let the positives grow by at most this factor a turn (the most confident selected
+    /// episodes); the reported selection is the threshold's.
+    #[arg(long)]
+    max_growth: Option<f64>,
     /// The per-episode statistic of p(expert) that theta_conf applies to. Its thresholds live
     /// on their own scale, so min and p10 need --theta (or --adaptive).
     #[arg(long, value_enum, default_value = "mean")]
@@ -167,6 +171,10 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         EpochSizeArg::Winners => EpochSize::Winners,
         EpochSizeArg::EveryPositive => EpochSize::EveryPositive,
     };
+    if let Some(g) = args.max_growth {
+        anyhow::ensure!(g >= 1.0, "--max-growth {g}: a factor of at least 1");
+        config.max_growth = Some(g);
+    }
     if let Some(t) = args.max_turns {
         config.max_turns = t;
     }

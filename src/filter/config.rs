@@ -223,6 +223,12 @@ pub struct FilterConfig {
     /// selected by the mean).
     #[serde(default)]
     pub statistic: Statistic,
+    /// At most this factor more positives from one turn to the next (the most confident of
+    /// the selection); `None`: every selected episode. A guard against self-training running
+    /// away: an episode let in too early teaches the next classifier its kind. The selection
+    /// a turn reports is the threshold's either way.
+    #[serde(default)]
+    pub max_growth: Option<f64>,
     /// Maximum number of turns.
     pub max_turns: usize,
     /// Classifiers per turn; the episode confidence averages their p(expert) (paper: 1; the
@@ -259,6 +265,7 @@ impl FilterConfig {
                 },
             },
             statistic: Statistic::Mean,
+            max_growth: None,
             max_turns: 5,
             ensemble: 1,
             seed: 0,

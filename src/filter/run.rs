@@ -309,6 +309,26 @@ fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<EpisodeScore> {
         .collect()
 }
 
+/// The next turn's positives under a growth cap: the selected episodes, or, when they are more
+/// than `growth` times the current positives, that many of them with the highest `statistic`
+/// (ties by index), in ascending order.
+fn next_positives(
+    selected: &[usize],
+    statistic: &[f64],
+    n_positive: usize,
+    growth: f64,
+) -> Vec<usize> {
+    let cap = ((n_positive as f64 * growth).ceil() as usize).max(1);
+    if selected.len() <= cap {
+        return selected.to_vec();
+    }
+    let mut best = selected.to_vec();
+    best.sort_by(|&a, &b| statistic[b].total_cmp(&statistic[a]).then(a.cmp(&b)));
+    best.truncate(cap);
+    best.sort_unstable();
+    best
+}
+
 /// Number of histogram bins of the adaptive threshold.
 const ADAPTIVE_BINS: usize = 20;
 /// Degree of the polynomial fitted to the histogram.
@@ -695,7 +715,10 @@ fn run_on_pool(
         if selected == positives || selected.is_empty() {
             break;
         }
-        positives = selected;
+        positives = match config.max_growth {
+            Some(g) => next_positives(&selected, &statistic, positives.len(), g),
+            None => selected,
+        };
     }
     let first = ds.origin().first_episode;
     let episodes = scores;
@@ -825,6 +848,50 @@ mod tests {
             Some(Progress::Turn { turn: 0, .. })
         ));
         assert_eq!(result.baselines.top10.len(), 4);
+    }
+
+    #[test]
+    fn selecting_by_the_min_with_a_growth_cap_also_finds_every_expert() {
+        let (ds, expert) = by_construction();
+        let config = FilterConfig {
+            statistic: Statistic::Min,
+            threshold: Threshold::Fixed { theta: 0.05 },
+            max_growth: Some(1.5),
+            max_turns: 8,
+            ..small_config()
+        };
+        let outcome = run(&ds, &config, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        let r = &outcome.result;
+        assert_eq!(r.statistic, Statistic::Min);
+        for e in &r.episodes {
+            assert_eq!(e.selected, e.min >= 0.05, "selected by the min: {e:?}");
+        }
+        let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
+        assert_eq!(selected, expert, "turns {:?}", r.turns);
+        // The first selection is every expert, but the cap lets the positives grow 4, 6, 9,
+        // 14: no turn trains on more than 1.5 times the positives of the one before.
+        let trained: Vec<usize> = r.turns.iter().map(|t| t.n_positive).collect();
+        assert_eq!(trained[..3], [4, 6, 9], "{:?}", r.turns);
+        for w in r.turns.windows(2) {
+            assert!(
+                w[1].n_positive as f64 <= (w[0].n_positive as f64 * 1.5).ceil(),
+                "{:?}",
+                r.turns
+            );
+        }
+    }
+
+    #[test]
+    fn the_growth_cap_keeps_the_most_confident() {
+        let statistic = [0.9, 0.2, 0.8, 0.5, 0.7, 0.8];
+        let selected = [0, 2, 3, 4, 5];
+        // Two positives, growth 2: four of the five, the lowest (episode 3, 0.5) left out;
+        // the tie at 0.8 (2 and 5) is kept whole here.
+        assert_eq!(next_positives(&selected, &statistic, 2, 2.0), [0, 2, 4, 5]);
+        // Growth 1.5 of 2 = 3: 0.9, then the 0.8 tie by index (2 before 5).
+        assert_eq!(next_positives(&selected, &statistic, 2, 1.5), [0, 2, 5]);
+        // Under the cap nothing changes.
+        assert_eq!(next_positives(&selected, &statistic, 4, 2.0), selected);
     }
 
     #[test]
