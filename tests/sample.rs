@@ -410,3 +410,47 @@ fn tiling_the_sample_repeats_its_labels() {
         assert_eq!(row.is_expert, src_rows[i % 40].is_expert, "episode {i}");
     }
 }
+
+#[test]
+fn the_sift_recipe_selects_by_the_min_and_a_lone_statistic_needs_a_theta() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("R.json");
+    let sample = common::sample();
+    let run = common::sift_ok(&[
+        "filter",
+        sample.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--recipe",
+        "sift",
+        "--epochs",
+        "1",
+        "--max-turns",
+        "1",
+    ]);
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    assert!(stdout.contains("(min p(expert))"), "{stdout}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(r["statistic"], "min");
+    assert_eq!(r["theta_conf"], 0.01);
+    assert_eq!(r["config"]["statistic"], "min");
+    assert_eq!(r["config"]["max_growth"], 2.0);
+    assert_eq!(r["config"]["negatives"]["low_confidence_transition"], 1.0);
+    for e in r["episodes"].as_array().unwrap() {
+        let by_min = e["min"].as_f64().unwrap() >= 0.01;
+        assert_eq!(e["selected"].as_bool().unwrap(), by_min, "{e}");
+    }
+    // A statistic without its own threshold would cut the min at the mean's 0.96: refused.
+    let refused = common::sift(&[
+        "filter",
+        sample.to_str().unwrap(),
+        "--out",
+        dir.path().join("S.json").to_str().unwrap(),
+        "--statistic",
+        "min",
+    ]);
+    assert!(!refused.status.success());
+    let stderr = String::from_utf8(refused.stderr).unwrap();
+    assert!(stderr.contains("--statistic min needs --theta"), "{stderr}");
+    assert!(!dir.path().join("S.json").exists());
+}

@@ -755,6 +755,28 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
         None => {
             let mut f = form.clone();
             ui.horizontal(|ui| {
+                ui.label("recipe");
+                let task = state.data.as_ref().map(|d| d.task());
+                if ui
+                    .add_enabled(task.is_some(), egui::Button::new("paper"))
+                    .on_hover_text("Mean p >= 0.96 push / 0.95 lift, synthetic negatives only")
+                    .clicked()
+                    && let Some(task) = task
+                {
+                    f = f.paper(task);
+                }
+                if ui
+                    .button("Sift")
+                    .on_hover_text(
+                        "Min p >= 0.01, real negatives, the positives grow at most x2 a turn \
+                         (best measured on the 120- and 240-episode push sets)",
+                    )
+                    .clicked()
+                {
+                    f = f.sift();
+                }
+            });
+            ui.horizontal(|ui| {
                 let label = ui.label("epochs");
                 ui.add(egui::DragValue::new(&mut f.epochs).range(1..=200))
                     .labelled_by(label.id);

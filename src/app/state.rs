@@ -426,11 +426,42 @@ impl Default for FilterForm {
             max_turns: 5,
             adaptive: false,
             real_negatives: true,
-            // The recipe measured best on the push sets (docs/RESULTS.md, session 7).
+            // Suits the 40-episode sample (the recipes below stop at its seed there).
+            theta: 0.5,
+            statistic: Statistic::Mean,
+            max_growth: None,
+            seed: 0,
+        }
+    }
+}
+
+impl FilterForm {
+    /// The paper's recipe for a task (the mean p, theta_conf 0.96 push / 0.95 lift, synthetic
+    /// negatives only), keeping the form's epochs, turns and seed.
+    pub fn paper(&self, task: Task) -> Self {
+        FilterForm {
+            adaptive: false,
+            real_negatives: false,
+            theta: match task {
+                Task::Push => 0.96,
+                Task::Lift => 0.95,
+            },
+            statistic: Statistic::Mean,
+            max_growth: None,
+            ..self.clone()
+        }
+    }
+
+    /// Sift's recipe, as `sift filter --recipe sift`: the min p >= 0.01, real negatives, the
+    /// positives grow at most x2 a turn (the best measured on the push sets, docs/RESULTS.md).
+    pub fn sift(&self) -> Self {
+        FilterForm {
+            adaptive: false,
+            real_negatives: true,
             theta: 0.01,
             statistic: Statistic::Min,
             max_growth: Some(2.0),
-            seed: 0,
+            ..self.clone()
         }
     }
 }

@@ -425,11 +425,15 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     let mut form = h.state().state.filter_form.clone();
     form.epochs = 1;
     form.max_turns = 2;
-    // The form's recipe: by the min, growth capped.
-    assert_eq!(form.statistic, sift::filter::Statistic::Min);
-    assert_eq!(form.max_growth, Some(2.0));
     h.state_mut().push(Command::EditFilter(form));
     h.run_steps(2);
+    // Sift's recipe by its button: by the min, growth capped; epochs and turns kept.
+    h.get_by_label("Sift").click();
+    h.run_steps(2);
+    let form = &h.state().state.filter_form;
+    assert_eq!(form.statistic, sift::filter::Statistic::Min);
+    assert_eq!((form.max_growth, form.theta), (Some(2.0), 0.01));
+    assert_eq!((form.epochs, form.max_turns), (1, 2));
     let before = h.state().state.data.as_ref().unwrap().confidence.clone();
     h.get_by_label("Run filter").click();
     h.step();

@@ -53,6 +53,16 @@ impl From<StatisticArg> for Statistic {
     }
 }
 
+/// A named set of settings; the other flags change it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RecipeArg {
+    /// The paper's: the mean p, theta_conf 0.96 push / 0.95 lift, synthetic negatives only.
+    Paper,
+    /// Sift's, measured best on the push sets (docs/RESULTS.md): the episode's min p >= 0.01,
+    /// real negatives beside the winners' kinds, the positives grow at most x2 a turn.
+    Sift,
+}
+
 /// Arguments of `sift filter`.
 #[derive(Debug, Args)]
 pub struct FilterArgs {
@@ -66,6 +76,9 @@ pub struct FilterArgs {
     /// Random seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Start from a named recipe (the flags below change it).
+    #[arg(long, value_enum, default_value = "paper")]
+    recipe: RecipeArg,
     /// theta_conf (default 0.96 push, 0.95 lift).
     #[arg(long)]
     theta: Option<f64>,
@@ -91,10 +104,11 @@ pub struct FilterArgs {
     /// episodes); the reported selection is the threshold's.
     #[arg(long)]
     max_growth: Option<f64>,
-    /// The per-episode statistic of p(expert) that theta_conf applies to. Its thresholds live
-    /// on their own scale, so min and p10 need --theta (or --adaptive).
-    #[arg(long, value_enum, default_value = "mean")]
-    statistic: StatisticArg,
+    /// The per-episode statistic of p(expert) that theta_conf applies to (default: the
+    /// recipe's). Its thresholds live on their own scale, so choosing min or p10 here needs
+    /// --theta (or --adaptive).
+    #[arg(long, value_enum)]
+    statistic: Option<StatisticArg>,
     /// Choose theta_conf each turn from the valley of the confidence histogram (capped at 0.96).
     #[arg(long, conflicts_with = "theta")]
     adaptive: bool,
@@ -144,12 +158,22 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         NegativesArg::Winners => NegativeMix::winners(),
         NegativesArg::Paper => NegativeMix::paper(),
     };
-    config.statistic = args.statistic.into();
-    if config.statistic != Statistic::Mean && args.theta.is_none() && !args.adaptive {
+    if args.recipe == RecipeArg::Sift {
+        config.statistic = Statistic::Min;
+        config.threshold = Threshold::Fixed { theta: 0.01 };
+        config.negatives.low_confidence_transition = 1.0;
+        config.max_growth = Some(2.0);
+    }
+    let recipe_statistic = config.statistic;
+    if let Some(s) = args.statistic {
+        config.statistic = s.into();
+    }
+    if config.statistic != recipe_statistic && args.theta.is_none() && !args.adaptive {
         anyhow::bail!(
-            "--statistic {} needs --theta (or --adaptive): the default theta_conf is a threshold \
-             on the mean, and the {} of an expert episode is far lower (docs/RESULTS.md)",
+            "--statistic {} needs --theta (or --adaptive): the recipe's theta_conf is a \
+             threshold on the {}, and the {} lives on another scale (docs/RESULTS.md)",
             config.statistic.name(),
+            recipe_statistic.label(),
             config.statistic.label()
         );
     }
