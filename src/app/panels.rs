@@ -332,6 +332,7 @@ pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Comm
             "confidence = {statistic}  (drag to set theta_conf)"
         ))
         .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
+        .x_grid_spacer(axis_grid(axis))
         .y_axis_label("episodes")
         .allow_drag(false)
         .allow_zoom(false)
@@ -405,6 +406,15 @@ fn axis_tick(axis: ScoreAxis, x: f64) -> String {
     }
 }
 
+/// Grid lines of a confidence axis: egui's default, or one a decade on the log axis (its
+/// default picks steps of 10 decades on a narrow plot and labels nothing).
+fn axis_grid(axis: ScoreAxis) -> Box<dyn Fn(egui_plot::GridInput) -> Vec<egui_plot::GridMark>> {
+    match axis {
+        ScoreAxis::Linear => egui_plot::log_grid_spacer(10),
+        ScoreAxis::Log10 => egui_plot::uniform_grid_spacer(|_| [1.0, 2.0, 6.0]),
+    }
+}
+
 /// Return against confidence, one point per episode, coloured by selection or label.
 pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     let Some(data) = &state.data else { return };
@@ -437,6 +447,7 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .legend(Legend::default().position(egui_plot::Corner::RightBottom))
         .x_axis_label(data.statistic.label())
         .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
+        .x_grid_spacer(axis_grid(axis))
         .y_axis_label("return")
         .include_x(x_lo)
         .include_x(x_hi)
@@ -686,7 +697,9 @@ pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
             "no success"
         }
     );
-    if let Some(c) = &data.confidence {
+    if let (Some(mean), Some(min)) = (&data.confidence_mean, &data.confidence_min) {
+        info.push_str(&format!("  mean p {:.4}  min p {:.4}", mean[e], min[e]));
+    } else if let Some(c) = &data.confidence {
         info.push_str(&format!("  confidence {:.4}", c[e]));
     }
     if let Some(p) = &data.policy {
