@@ -147,18 +147,15 @@ fn every_widget_has_an_accessible_name() {
     assert_eq!(h.state().state.playback.episode, Some(3));
 }
 
-#[test]
-fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
-    let mut h = loaded_sample();
-    let before = h.state().state.selection.summary.episodes;
+/// Drags the theta line of the confidence plot from where it is to `target`, in five moves.
+fn drag_theta_to(h: &mut Harness<'_, SiftApp>, target: f64) {
     let handle = h
         .state()
         .state
         .theta_handle
         .expect("the confidence plot is drawn");
     let start = egui::pos2(handle.x_of(h.state().state.theta), handle.y_mid);
-    let target_theta = 0.999;
-    let end = egui::pos2(handle.x_of(target_theta), handle.y_mid);
+    let end = egui::pos2(handle.x_of(target), handle.y_mid);
     h.hover_at(start);
     h.step();
     h.drag_at(start);
@@ -169,6 +166,14 @@ fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
     }
     h.drop_at(end);
     h.step();
+}
+
+#[test]
+fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
+    let mut h = loaded_sample();
+    let before = h.state().state.selection.summary.episodes;
+    let target_theta = 0.999;
+    drag_theta_to(&mut h, target_theta);
     let app = h.state();
     let theta = app.state.theta;
     // One pixel of the plot is about 0.002 of confidence.
@@ -354,18 +359,7 @@ fn switching_to_the_min_keeps_the_count_and_the_log_axis_drags_and_saves() {
         .theta_handle
         .expect("the confidence plot is drawn");
     assert_eq!(handle.axis, sift::selection::ScoreAxis::Log10);
-    let start = egui::pos2(handle.x_of(app.state.theta), handle.y_mid);
-    let end = egui::pos2(handle.x_of(0.01), handle.y_mid);
-    h.hover_at(start);
-    h.step();
-    h.drag_at(start);
-    h.step();
-    for k in 1..=5 {
-        h.hover_at(start + (end - start) * (k as f32 / 5.0));
-        h.step();
-    }
-    h.drop_at(end);
-    h.step();
+    drag_theta_to(&mut h, 0.01);
     let theta = h.state().state.theta;
     assert!((theta.log10() + 2.0).abs() < 0.05, "theta {theta}");
     let expected = confidence(h.state())
