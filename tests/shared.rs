@@ -267,3 +267,52 @@ fn validate_accepts_what_augment_writes() {
     let src = formats::read_labels(&formats::labels_sidecar(&path)).unwrap();
     assert_eq!(labels.rows[240 + 17].policy, src.rows[17].policy);
 }
+
+#[test]
+fn the_sift_recipe_beats_both_return_baselines_on_push_dev() {
+    // The measure on the shared dev set, with the full config of Sift's recipe (about
+    // a minute in release). Recorded runs: docs/RESULTS.md (seed 0: precision 0.892,
+    // accuracy 0.925; top 10 % 0.833 / 0.567, top 50 % 0.733 / 0.733).
+    let Some(path) = common::shared("push-sim-mixed-dev.zarr") else {
+        return;
+    };
+    let ds = formats::read(&path, &ReadOptions::default()).unwrap();
+    let labels = formats::read_labels(&formats::labels_sidecar(&path)).unwrap();
+    let expert: Vec<bool> = labels
+        .for_dataset(&ds)
+        .unwrap()
+        .iter()
+        .map(|r| r.is_expert)
+        .collect();
+    let config = sift::filter::FilterConfig::sift_recipe(Task::Push);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let outcome = sift::filter::run(&ds, &config, &cancel, &mut |_| {}).unwrap();
+    let r = &outcome.result;
+    let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
+    let mask = |indices: &[usize]| {
+        let mut m = vec![false; ds.n_episodes()];
+        for &i in indices {
+            m[i] = true;
+        }
+        m
+    };
+    use sift::selection::Confusion;
+    let sift = Confusion::of(&selected, &expert);
+    let top10 = Confusion::of(&mask(&r.baselines.top10), &expert);
+    let top50 = Confusion::of(&mask(&r.baselines.top50), &expert);
+    eprintln!("sift {sift:?}\ntop10 {top10:?}\ntop50 {top50:?}");
+    // Well above both: ten points of accuracy over the better baseline, and more precise.
+    let best_accuracy = top10.accuracy().max(top50.accuracy());
+    assert!(
+        sift.accuracy() >= best_accuracy + 0.10,
+        "accuracy {} vs baselines {best_accuracy}",
+        sift.accuracy()
+    );
+    assert!(
+        sift.precision() > top10.precision().max(top50.precision()),
+        "precision {} vs {} / {}",
+        sift.precision(),
+        top10.precision(),
+        top50.precision()
+    );
+}

@@ -779,14 +779,15 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     f = f.paper(task);
                 }
                 if ui
-                    .button("Sift")
+                    .add_enabled(task.is_some(), egui::Button::new("Sift"))
                     .on_hover_text(
                         "Min p >= 0.01, real negatives, the positives grow at most x2 a turn \
                          (best measured on the 120- and 240-episode push sets)",
                     )
                     .clicked()
+                    && let Some(task) = task
                 {
-                    f = f.sift();
+                    f = f.sift(task);
                 }
             });
             ui.horizontal(|ui| {

@@ -454,13 +454,17 @@ impl FilterForm {
 
     /// Sift's recipe, as `sift filter --recipe sift`: the min p >= 0.01, real negatives, the
     /// positives grow at most x2 a turn (the best measured on the push sets, docs/RESULTS.md).
-    pub fn sift(&self) -> Self {
+    pub fn sift(&self, task: Task) -> Self {
+        let recipe = sift::filter::FilterConfig::sift_recipe(task);
         FilterForm {
             adaptive: false,
-            real_negatives: true,
-            theta: 0.01,
-            statistic: Statistic::Min,
-            max_growth: Some(2.0),
+            real_negatives: recipe.negatives.low_confidence_transition > 0.0,
+            theta: match recipe.threshold {
+                sift::filter::Threshold::Fixed { theta } => theta,
+                sift::filter::Threshold::Adaptive { cap } => cap,
+            },
+            statistic: recipe.statistic,
+            max_growth: recipe.max_growth,
             ..self.clone()
         }
     }

@@ -159,10 +159,11 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         NegativesArg::Paper => NegativeMix::paper(),
     };
     if args.recipe == RecipeArg::Sift {
-        config.statistic = Statistic::Min;
-        config.threshold = Threshold::Fixed { theta: 0.01 };
-        config.negatives.low_confidence_transition = 1.0;
-        config.max_growth = Some(2.0);
+        let sift = FilterConfig::sift_recipe(ds.layout().task);
+        config.statistic = sift.statistic;
+        config.threshold = sift.threshold;
+        config.negatives.low_confidence_transition = sift.negatives.low_confidence_transition;
+        config.max_growth = sift.max_growth;
     }
     let recipe_statistic = config.statistic;
     if let Some(s) = args.statistic {

@@ -274,6 +274,22 @@ impl FilterConfig {
     }
 }
 
+impl FilterConfig {
+    /// Sift's recipe (`sift filter --recipe sift`), the best measured on the push sets
+    /// (docs/RESULTS.md, session 7): an episode is selected when the minimum over its steps of
+    /// p(expert) reaches 0.01, the classifier also trains against real transitions of the
+    /// least confident episodes, and the positives grow at most x2 a turn. On very small data
+    /// (60 episodes or fewer) it stops at its seed.
+    pub fn sift_recipe(task: Task) -> Self {
+        let mut config = FilterConfig::for_task(task);
+        config.statistic = Statistic::Min;
+        config.threshold = Threshold::Fixed { theta: 0.01 };
+        config.negatives.low_confidence_transition = 1.0;
+        config.max_growth = Some(2.0);
+        config
+    }
+}
+
 fn default_low_confidence_fraction() -> f64 {
     0.3
 }
