@@ -2,8 +2,9 @@
 //! state-action classifier, per-episode confidence = mean p(expert) (or, as a variant, its
 //! minimum or 10th percentile), a threshold, repeated until the selection settles.
 //!
-//! Work in progress (issue 4): the paper's and the winners' recipe with a fixed or adaptive
-//! threshold. The run is pure, seeded and cancellable, and reports progress through a callback.
+//! The paper's and the winners' recipe with a fixed or adaptive threshold, and Sift's
+//! ([`FilterConfig::sift_recipe`]: the episode's min p, real negatives, a growth cap). The run
+//! is pure, seeded and cancellable, and reports progress through a callback.
 
 pub mod config;
 pub mod run;
