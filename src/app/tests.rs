@@ -54,6 +54,17 @@ fn loaded_sample() -> Harness<'static, SiftApp> {
     h
 }
 
+/// A fresh app on the sample with `result` instead of its shipped one, once loaded.
+fn reopen_sample_with(result: PathBuf) -> Harness<'static, SiftApp> {
+    let mut h = harness(Some(LoadRequest {
+        dataset: sample(),
+        result: Some(result),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h, "the reload", |a| a.state.data.is_some());
+    h
+}
+
 /// The loaded dataset's confidences.
 fn confidence(app: &SiftApp) -> &[f64] {
     app.state
@@ -318,12 +329,7 @@ fn saving_the_selection_keeps_theta_and_overrides() {
     let before = h.state().state.selection.mask.clone();
     assert!(sift::formats::result::steps_sidecar(&saved).is_file());
     // Reopen the dataset with the saved result.
-    let mut h2 = harness(Some(LoadRequest {
-        dataset: sample(),
-        result: Some(saved),
-        ..LoadRequest::default()
-    }));
-    run_until(&mut h2, "the reload", |a| a.state.data.is_some());
+    let h2 = reopen_sample_with(saved);
     let app = h2.state();
     assert_eq!(app.state.theta, 0.9);
     assert_eq!(app.state.overrides.get(&2), Some(&true));
@@ -371,12 +377,7 @@ fn switching_to_the_min_keeps_the_count_and_the_log_axis_drags_and_saves() {
     h.state_mut().push(Command::SaveResult(saved.clone()));
     h.run_steps(2);
     let before = h.state().state.selection.mask.clone();
-    let mut h2 = harness(Some(LoadRequest {
-        dataset: sample(),
-        result: Some(saved),
-        ..LoadRequest::default()
-    }));
-    run_until(&mut h2, "the reload", |a| a.state.data.is_some());
+    let h2 = reopen_sample_with(saved);
     let app = h2.state();
     assert_eq!(app.state.data.as_ref().unwrap().statistic, Statistic::Min);
     assert_eq!(app.state.theta, theta);
