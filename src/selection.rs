@@ -9,17 +9,18 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-/// One episode's selection as a file stores it (a file index).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct SelectionEntry {
-    /// Episode index in the dataset file.
-    pub index: usize,
-    /// Whether it is selected.
-    pub selected: bool,
-}
+pub use crate::filter::SelectionEntry;
 
 /// Manual overrides: episode index -> forced selection (true = include, false = exclude).
 pub type Overrides = BTreeMap<usize, bool>;
+
+/// The indices of the selected episodes of a mask, ascending.
+pub fn episodes_of(mask: &[bool]) -> Vec<usize> {
+    mask.iter()
+        .enumerate()
+        .filter_map(|(i, &selected)| selected.then_some(i))
+        .collect()
+}
 
 /// Writes into `mask` whether each episode is selected: `confidence >= theta`, unless an
 /// override says otherwise. Episodes without a confidence (`None`) count as unselected.
@@ -73,13 +74,10 @@ impl Confusion {
         self.tp + self.fp
     }
 
-    /// TP / (TP + FP); 1 for an empty selection (it contains no mistake).
-    pub fn precision(&self) -> f64 {
-        if self.selected() == 0 {
-            1.0
-        } else {
-            self.tp as f64 / self.selected() as f64
-        }
+    /// TP / (TP + FP); undefined (`None`) for an empty selection, which holds no episode to be
+    /// right or wrong about.
+    pub fn precision(&self) -> Option<f64> {
+        (self.selected() > 0).then(|| self.tp as f64 / self.selected() as f64)
     }
 
     /// TP / (TP + FN); 1 when there are no experts.
@@ -589,12 +587,12 @@ mod tests {
         assert!((s.mean_return - 15.0).abs() < 1e-12);
         let c = s.confusion.unwrap();
         assert_eq!((c.tp, c.fp, c.tn, c.r#fn), (1, 1, 1, 1));
-        assert!((c.precision() - 0.5).abs() < 1e-12);
+        assert!((c.precision().unwrap() - 0.5).abs() < 1e-12);
         assert!((c.recall() - 0.5).abs() < 1e-12);
         assert!((c.accuracy() - 0.5).abs() < 1e-12);
         let none = summarise(&[false; 4], &returns, &lens, None);
         assert_eq!(none.mean_return, 0.0);
-        assert_eq!(Confusion::default().precision(), 1.0);
+        assert_eq!(Confusion::default().precision(), None);
     }
 
     #[test]

@@ -11,16 +11,7 @@ use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
 
-/// Number of fingers on the TriFinger robot.
-pub const N_FINGERS: usize = 3;
-/// Joints per finger (upper, middle, lower).
-pub const JOINTS_PER_FINGER: usize = 3;
-/// Dimension of the action (joint torques of the three fingers).
-pub const ACTION_DIM: usize = N_FINGERS * JOINTS_PER_FINGER;
-/// Number of cube keypoints (corners).
-pub const N_KEYPOINTS: usize = 8;
-/// Torque limit of every joint, which bounds the action and the previous-action field (N m).
-pub const MAX_TORQUE_NM: f32 = 0.397;
+pub use crate::trifinger::{ACTION_DIM, JOINTS_PER_FINGER, MAX_TORQUE_NM, N_FINGERS, N_KEYPOINTS};
 
 /// The manipulation task, which fixes the goal representation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -43,7 +43,7 @@ impl Episode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeProvenance {
     /// Which copy: the raw data or one of the rotations.
-    pub rotation: crate::symmetry::Rotation,
+    pub rotation: crate::trifinger::Rotation,
     /// The episode of the raw dataset it was made from.
     pub source_episode: usize,
 }

@@ -1,5 +1,5 @@
 //! MCAP files written by Sift (`sift export --format mcap`) read back as datasets: the
-//! `/sift/transitions` channel holds every transition in full (see `export::mcap`); the other
+//! `/sift/transitions` channel holds every transition in full (see `formats::mcap_schema`); the other
 //! channels (Foxglove transforms and scene) are ignored.
 //!
 //! The file is decoded once into in-memory arrays, which then serve the common reader
@@ -12,10 +12,10 @@ use std::path::{Path, PathBuf};
 
 use prost::Message as _;
 
+use super::mcap_schema::{PROVENANCE_KEY, TRANSITIONS_TOPIC, Transition};
 use super::{ArrayReader, RowHook};
 use crate::dataset::ACTION_DIM;
 use crate::error::{Result, SiftError};
-use crate::export::mcap::{PROVENANCE_KEY, TRANSITIONS_TOPIC, Transition};
 
 /// MCAP's magic, the first 8 bytes of the file.
 pub const MCAP_MAGIC: [u8; 8] = [0x89, b'M', b'C', b'A', b'P', b'0', b'\r', b'\n'];

@@ -7,7 +7,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use crate::dataset::layout::{JOINTS_PER_FINGER, N_FINGERS};
+use super::{JOINTS_PER_FINGER, N_FINGERS};
 
 /// Height of the finger base above the table (m).
 pub const BASE_HEIGHT_M: f64 = 0.29;
