@@ -5,6 +5,13 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::Task;
 use crate::nn::Precision;
 
+/// The highest threshold the adaptive rule may choose (the paper's push theta_conf).
+pub const ADAPTIVE_CAP: f64 = 0.96;
+
+/// The weight of the real negatives ([`NegativeMix::low_confidence_transition`]) when they are
+/// asked for: as much as each other kind of the winners' mix.
+pub const REAL_NEGATIVE_WEIGHT: f64 = 1.0;
+
 /// How the first positives are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -60,7 +67,80 @@ pub struct NegativeMix {
     pub low_confidence_transition: f64,
 }
 
+/// One kind of negative, in the order [`NegativeKind::ALL`] draws them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NegativeKind {
+    /// A positive state with a uniform random action.
+    PositiveStateRandomAction,
+    /// A uniform random state with a positive action.
+    RandomStatePositiveAction,
+    /// A uniform random state with a uniform random action.
+    RandomStateRandomAction,
+    /// A positive state with the action of a not-positive episode.
+    PositiveStateOtherAction,
+    /// A real transition of one of the least confident episodes.
+    LowConfidenceTransition,
+}
+
+impl NegativeKind {
+    /// Every kind, in the order a draw walks them (the order of [`NegativeMix`]'s fields).
+    pub const ALL: [NegativeKind; 5] = [
+        NegativeKind::PositiveStateRandomAction,
+        NegativeKind::RandomStatePositiveAction,
+        NegativeKind::RandomStateRandomAction,
+        NegativeKind::PositiveStateOtherAction,
+        NegativeKind::LowConfidenceTransition,
+    ];
+
+    /// Whether the negative keeps the state of a positive (and only replaces its action).
+    pub fn keeps_positive_state(self) -> bool {
+        matches!(
+            self,
+            NegativeKind::PositiveStateRandomAction | NegativeKind::PositiveStateOtherAction
+        )
+    }
+}
+
 impl NegativeMix {
+    /// The weight of one kind.
+    pub fn weight(&self, kind: NegativeKind) -> f64 {
+        match kind {
+            NegativeKind::PositiveStateRandomAction => self.positive_state_random_action,
+            NegativeKind::RandomStatePositiveAction => self.random_state_positive_action,
+            NegativeKind::RandomStateRandomAction => self.random_state_random_action,
+            NegativeKind::PositiveStateOtherAction => self.positive_state_other_action,
+            NegativeKind::LowConfidenceTransition => self.low_confidence_transition,
+        }
+    }
+
+    /// The sum of the weights.
+    pub fn total_weight(&self) -> f64 {
+        NegativeKind::ALL.iter().map(|&k| self.weight(k)).sum()
+    }
+
+    /// The kind a uniform draw `pick` in `0..total_weight()` falls on: the kinds' weights laid
+    /// end to end in [`NegativeKind::ALL`] order.
+    pub fn kind_at(&self, mut pick: f64) -> NegativeKind {
+        // The last kind takes whatever rounding leaves past the others.
+        let [walked @ .., last] = NegativeKind::ALL;
+        for kind in walked {
+            let w = self.weight(kind);
+            if pick < w {
+                return kind;
+            }
+            pick -= w;
+        }
+        last
+    }
+
+    /// Whether every kind with weight keeps a positive state: then negative `i` of a batch can
+    /// pair with positive `i` (the state encoder runs once per pair).
+    pub fn is_paired(&self) -> bool {
+        NegativeKind::ALL
+            .iter()
+            .all(|&k| k.keeps_positive_state() || self.weight(k) == 0.0)
+    }
+
     /// The paper's three kinds in equal parts.
     pub fn paper() -> Self {
         NegativeMix {
@@ -98,7 +178,7 @@ pub enum EpochSize {
     /// and as a negative, as in their code.
     Winners,
     /// Every positive transition is a positive row once per epoch: `n_positive / (batch / 2)`
-    /// steps, twice the winners' training. Sift's epoch before session 6 (results written
+    /// steps, twice the winners' training. Sift's first epoch (results written
     /// before the field existed).
     #[default]
     EveryPositive,
@@ -129,7 +209,7 @@ impl EpochSize {
 /// unlike the positives: a weak policy's episode can look expert for most of its steps (the
 /// same start, a similar approach) and give itself away in a few, which a mean over 750 steps
 /// hides. On the push sets the minimum ranks the labelled experts better than the mean
-/// (docs/RESULTS.md, session 7); its thresholds live on a different scale (about 0.01, not 0.96).
+/// (docs/RESULTS.md); its thresholds live on a different scale (about 0.01, not 0.96).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Statistic {
@@ -271,22 +351,6 @@ impl FilterConfig {
             seed: 0,
             precision: Precision::Bf16,
         }
-    }
-}
-
-impl FilterConfig {
-    /// Sift's recipe (`sift filter --recipe sift`), the best measured on the push sets
-    /// (docs/RESULTS.md, session 7): an episode is selected when the minimum over its steps of
-    /// p(expert) reaches 0.01, the classifier also trains against real transitions of the
-    /// least confident episodes, and the positives grow at most x2 a turn. On very small data
-    /// (60 episodes or fewer) it stops at its seed.
-    pub fn sift_recipe(task: Task) -> Self {
-        let mut config = FilterConfig::for_task(task);
-        config.statistic = Statistic::Min;
-        config.threshold = Threshold::Fixed { theta: 0.01 };
-        config.negatives.low_confidence_transition = 1.0;
-        config.max_growth = Some(2.0);
-        config
     }
 }
 

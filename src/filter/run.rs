@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{FilterConfig, SeedRule, Statistic, Threshold};
+use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
 use crate::dataset::stats::episode_stats;
@@ -133,7 +133,16 @@ pub struct FilterResult {
     /// Manual include (true) / exclude (false) decisions of an analyst, applied after the
     /// threshold; `selected` above already includes them. Absent when there are none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub overrides: Vec<crate::selection::SelectionEntry>,
+    pub overrides: Vec<SelectionEntry>,
+}
+
+/// One episode's selection as a file stores it (a file index).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SelectionEntry {
+    /// Episode index in the dataset file.
+    pub index: usize,
+    /// Whether it is selected.
+    pub selected: bool,
 }
 
 /// Version of [`FilterResult`]'s format.
@@ -411,12 +420,11 @@ struct Sampler<'a> {
     neg_rows: &'a [u32],
     low: &'a [f32],
     high: &'a [f32],
-    kinds: [f64; 5],
+    mix: NegativeMix,
 }
 
 /// Trains one fresh classifier on the turn's positives and negatives; returns p(expert) of every
 /// transition and the last epoch's mean loss.
-#[allow(clippy::too_many_arguments)]
 fn train_member(
     ds: &Dataset,
     config: &FilterConfig,
@@ -432,9 +440,9 @@ fn train_member(
         neg_rows,
         low,
         high,
-        kinds,
+        mix,
     } = *sampler;
-    let total_weight: f64 = kinds.iter().sum();
+    let total_weight = mix.total_weight();
     let d = ds.obs_dim();
     let half = (config.batch / 2).max(1);
     let batch = 2 * half;
@@ -456,7 +464,7 @@ fn train_member(
     // `half + i` pairs with positive `i` of the same batch, as in the winners' code, and the
     // state encoder runs on the `half` distinct states only (`ConcatNet::forward_tiled`; the
     // same numbers as encoding all `batch` rows, at about half the work of a step).
-    let paired = kinds[1] == 0.0 && kinds[2] == 0.0 && kinds[4] == 0.0;
+    let paired = mix.is_paired();
     let x_rows = if paired { half } else { batch };
     let mut order = pos_rows.to_vec();
     // A negative's action, far from the true action of row `pos`: another episode's or random.
@@ -481,39 +489,36 @@ fn train_member(
             a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
         }
         for i in half..batch {
-            let mut pick = rng.random_range(0.0..total_weight);
-            let mut kind = 0;
-            while kind < 4 && pick >= kinds[kind] {
-                pick -= kinds[kind];
-                kind += 1;
+            let mut kind = mix.kind_at(rng.random_range(0.0..total_weight));
+            if (kind == NegativeKind::PositiveStateOtherAction && other_rows.is_empty())
+                || (kind == NegativeKind::LowConfidenceTransition && neg_rows.is_empty())
+            {
+                kind = NegativeKind::PositiveStateRandomAction;
             }
-            if (kind == 3 && other_rows.is_empty()) || (kind == 4 && neg_rows.is_empty()) {
-                kind = 0;
-            }
+            let other_action = kind == NegativeKind::PositiveStateOtherAction;
             let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
             if paired {
                 let pos = order[(step * half + i - half) % order.len()] as usize;
-                far_action(&mut rng, kind == 3, pos, ar);
+                far_action(&mut rng, other_action, pos, ar);
                 continue;
             }
             let pos = pos_rows[rng.random_range(0..pos_rows.len())] as usize;
             let xs = &mut x[i * d..(i + 1) * d];
-            let random_state = kind == 1 || kind == 2;
-            if random_state {
+            if kind.keeps_positive_state() || kind == NegativeKind::LowConfidenceTransition {
+                xs.copy_from_slice(ds.obs_row(pos));
+            } else {
                 for ((v, lo), hi) in xs.iter_mut().zip(low).zip(high) {
                     *v = rng.random_range(*lo..=*hi);
                 }
-            } else {
-                xs.copy_from_slice(ds.obs_row(pos));
             }
             match kind {
-                1 => ar.copy_from_slice(ds.action_row(pos)),
-                4 => {
+                NegativeKind::RandomStatePositiveAction => ar.copy_from_slice(ds.action_row(pos)),
+                NegativeKind::LowConfidenceTransition => {
                     let neg = neg_rows[rng.random_range(0..neg_rows.len())] as usize;
                     xs.copy_from_slice(ds.obs_row(neg));
                     ar.copy_from_slice(ds.action_row(neg));
                 }
-                _ => far_action(&mut rng, kind == 3, pos, ar),
+                _ => far_action(&mut rng, other_action, pos, ar),
             }
         }
     };
@@ -583,9 +588,10 @@ fn run_on_pool(
     let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
     let mut positives = seed_episodes(ds, &returns, &config.seed_rule);
     if positives.is_empty() {
-        return Err(SiftError::InvalidArgument(
-            "the seed rule selects no episode; try --seed-top".into(),
-        ));
+        return Err(SiftError::FilterSetting {
+            setting: "seed_rule",
+            message: "the seed rule selects no episode".into(),
+        });
     }
     let mut theta = match config.threshold {
         Threshold::Fixed { theta } => theta,
@@ -593,18 +599,11 @@ fn run_on_pool(
     };
     let (low, high) = ds.layout().obs_bounds();
     let mix = config.negatives;
-    let kinds = [
-        mix.positive_state_random_action,
-        mix.random_state_positive_action,
-        mix.random_state_random_action,
-        mix.positive_state_other_action,
-        mix.low_confidence_transition,
-    ];
-    let total_weight: f64 = kinds.iter().sum();
-    if total_weight <= 0.0 {
-        return Err(SiftError::InvalidArgument(
-            "the negative mix is all zero".into(),
-        ));
+    if mix.total_weight() <= 0.0 {
+        return Err(SiftError::FilterSetting {
+            setting: "negatives",
+            message: "every kind of negative has weight zero".into(),
+        });
     }
     let mut turns = Vec::new();
     let mut scores: Vec<EpisodeScore> = Vec::new();
@@ -666,7 +665,7 @@ fn run_on_pool(
                     neg_rows: &neg_rows,
                     low: &low,
                     high: &high,
-                    kinds,
+                    mix,
                 },
                 member_seed,
                 turn,

@@ -27,6 +27,8 @@ use std::sync::OnceLock;
 
 use rayon::prelude::*;
 
+use super::gemm::{Dims, Operand, Output, Stored};
+
 /// The tile configuration: palette 1, tiles 0-7 all 16 rows of 64 bytes.
 #[repr(C, align(64))]
 struct TileConfig {
@@ -50,15 +52,7 @@ const TILE_CONFIG: TileConfig = TileConfig {
 pub fn available() -> bool {
     static AVAILABLE: OnceLock<bool> = OnceLock::new();
     *AVAILABLE.get_or_init(|| {
-        if !(std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512bf16"))
-        {
-            return false;
-        }
-        // CPUID.(EAX=7, ECX=0):EDX bit 24 = AMX-TILE, bit 22 = AMX-BF16.
-        let leaf7 = std::arch::x86_64::__cpuid_count(7, 0);
-        if leaf7.edx & (1 << 24) == 0 || leaf7.edx & (1 << 22) == 0 {
+        if !cpu_has_amx() {
             return false;
         }
         const ARCH_REQ_XCOMP_PERM: libc::c_long = 0x1023;
@@ -76,65 +70,77 @@ pub fn available() -> bool {
     })
 }
 
+/// Whether the CPU reports AMX-TILE, AMX-BF16 and AVX-512 BF16 (whatever the kernel allows).
+pub fn cpu_has_amx() -> bool {
+    if !(std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512bf16"))
+    {
+        return false;
+    }
+    // CPUID.(EAX=7, ECX=0):EDX bit 24 = AMX-TILE, bit 22 = AMX-BF16.
+    let leaf7 = std::arch::x86_64::__cpuid_count(7, 0);
+    leaf7.edx & (1 << 24) != 0 && leaf7.edx & (1 << 22) != 0
+}
+
 thread_local! {
     /// Packed operands, reused across calls on the calling thread (no allocation per step).
     static PACKED: RefCell<(Vec<u16>, Vec<u16>)> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
-/// `c (m x n) = a' (m x k) * b' (k x n)` (or `+=` with `accumulate`) with bf16 operands; the
-/// arguments mean what they mean in [`super::gemm::matmul`], which checked the slice lengths.
-///
-/// Callers must have seen [`available`] return true.
-#[allow(clippy::too_many_arguments)]
+/// Proof that this process may run the tile instructions: only [`Tiles::get`] makes one, after
+/// [`available`] said yes, so a safe function that takes it cannot reach an AMX instruction on a
+/// CPU (or under a kernel) without them.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Tiles(());
+
+impl Tiles {
+    /// The proof, where AMX tiles and AVX-512 BF16 can be used here.
+    pub(crate) fn get() -> Option<Tiles> {
+        available().then_some(Tiles(()))
+    }
+}
+
+/// `c (m x n) = a' (m x k) * b' (k x n)` (or `+=` with [`Output::Accumulate`]) with bf16
+/// operands; the arguments mean what they mean in [`super::gemm::matmul`].
 pub(crate) fn matmul_bf16(
+    _tiles: Tiles,
     c: &mut [f32],
-    a: &[f32],
-    a_t: bool,
-    b: &[f32],
-    b_t: bool,
-    m: usize,
-    n: usize,
-    k: usize,
-    accumulate: bool,
+    a: Operand<'_>,
+    b: Operand<'_>,
+    dims: Dims,
+    output: Output,
 ) {
-    debug_assert!(available());
-    assert!(c.len() == m * n && a.len() == m * k && b.len() == k * n);
+    let Dims { m, n, k } = dims;
+    assert!(c.len() == m * n && a.values.len() == m * k && b.values.len() == k * n);
     // A rayon worker waiting inside the packing below may steal the product of another network
     // (another training on the pool) and come back here: it then packs into buffers of its own.
     PACKED.with(|cell| match cell.try_borrow_mut() {
         Ok(mut buffers) => {
             let (packed_a, packed_b) = &mut *buffers;
-            pack_and_multiply(c, a, a_t, b, b_t, (m, n, k), accumulate, packed_a, packed_b);
+            pack_and_multiply(c, a, b, dims, output, (packed_a, packed_b));
         }
         Err(_) => {
             let (mut packed_a, mut packed_b) = (Vec::new(), Vec::new());
-            pack_and_multiply(
-                c,
-                a,
-                a_t,
-                b,
-                b_t,
-                (m, n, k),
-                accumulate,
-                &mut packed_a,
-                &mut packed_b,
-            );
+            pack_and_multiply(c, a, b, dims, output, (&mut packed_a, &mut packed_b));
         }
     });
 }
 
-#[allow(clippy::too_many_arguments)]
 fn pack_and_multiply(
     c: &mut [f32],
-    a: &[f32],
-    a_t: bool,
-    b: &[f32],
-    b_t: bool,
-    (m, n, k): (usize, usize, usize),
-    accumulate: bool,
-    packed_a: &mut Vec<u16>,
-    packed_b: &mut Vec<u16>,
+    a: Operand<'_>,
+    b: Operand<'_>,
+    Dims { m, n, k }: Dims,
+    output: Output,
+    (packed_a, packed_b): (&mut Vec<u16>, &mut Vec<u16>),
 ) {
+    let accumulate = output == Output::Accumulate;
+    let (a_t, b_t) = (
+        a.stored == Stored::Transposed,
+        b.stored == Stored::Transposed,
+    );
+    let (a, b) = (a.values, b.values);
     let (mp, np, kp) = (
         m.div_ceil(32) * 32,
         n.div_ceil(32) * 32,
@@ -458,9 +464,18 @@ unsafe fn pack_b_block(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::super::gemm::tests::naive_f64 as naive;
     use super::*;
+
+    /// AMX is a prerequisite where the CPU reports it (then only the kernel can refuse it).
+    pub(crate) fn amx_prerequisite() -> crate::testing::Prerequisite {
+        if cpu_has_amx() {
+            crate::testing::Prerequisite::CiProvides
+        } else {
+            crate::testing::Prerequisite::Optional
+        }
+    }
 
     fn bf16_round(x: f32) -> f64 {
         let bits = x.to_bits();
@@ -471,10 +486,10 @@ mod tests {
 
     #[test]
     fn products_equal_the_f64_product_of_the_rounded_operands() {
-        if !available() {
-            eprintln!("SKIP: no AMX here");
+        let Some(tiles) = Tiles::get() else {
+            crate::testing::skip("no AMX tiles here", amx_prerequisite());
             return;
-        }
+        };
         // Edges in every dimension (not multiples of 16 or 32), all transposes, accumulate.
         for &(m, n, k) in &[(37, 29, 53), (64, 96, 139), (1, 1, 1), (100, 33, 1024)] {
             let a: Vec<f32> = (0..m * k)
@@ -489,8 +504,24 @@ mod tests {
             );
             for (a_t, b_t) in [(false, false), (true, false), (false, true), (true, true)] {
                 let expected = naive(&ar, a_t, &br, b_t, m, n, k);
+                let op = |values, t: bool| Operand {
+                    values,
+                    stored: if t {
+                        Stored::Transposed
+                    } else {
+                        Stored::AsUsed
+                    },
+                };
+                let dims = Dims { m, n, k };
                 let mut c = vec![0.25f32; m * n];
-                matmul_bf16(&mut c, &a, a_t, &b, b_t, m, n, k, true);
+                matmul_bf16(
+                    tiles,
+                    &mut c,
+                    op(&a, a_t),
+                    op(&b, b_t),
+                    dims,
+                    Output::Accumulate,
+                );
                 for (x, y) in c.iter().zip(&expected) {
                     // f32 sums of exact bf16 products: error of the summation only.
                     let tol = 1e-5 * (k as f64).sqrt() * (1.0 + y.abs());
@@ -500,7 +531,14 @@ mod tests {
                     );
                 }
                 let mut c = vec![f32::NAN; m * n];
-                matmul_bf16(&mut c, &a, a_t, &b, b_t, m, n, k, false);
+                matmul_bf16(
+                    tiles,
+                    &mut c,
+                    op(&a, a_t),
+                    op(&b, b_t),
+                    dims,
+                    Output::Overwrite,
+                );
                 assert!(
                     c.iter()
                         .zip(&expected)

@@ -42,20 +42,48 @@ pub fn affine_rows<const RELU: bool>(
     }
 }
 
+/// BatchNorm's per-column values in training mode (each `d` long).
+#[derive(Debug, Clone, Copy)]
+pub struct BatchNormColumns<'a> {
+    /// The batch mean.
+    pub mean: &'a [f32],
+    /// `1 / sqrt(var + eps)` of the batch.
+    pub inv_std: &'a [f32],
+    /// Scale.
+    pub gamma: &'a [f32],
+    /// Shift.
+    pub beta: &'a [f32],
+}
+
+/// What BatchNorm's input gradient needs per column (each `d` long), and the batch size `n`.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchNormGradColumns<'a> {
+    /// `gamma * inv_std / n`.
+    pub k: &'a [f32],
+    /// The batch size.
+    pub n: f32,
+    /// Column sums of the output gradient.
+    pub sum_g: &'a [f32],
+    /// Column sums of the output gradient times `xhat`.
+    pub sum_gh: &'a [f32],
+}
+
 /// Rows of width `d`, BatchNorm in training mode: `h = (x - mean) * inv_std`, `o = h * gamma +
 /// beta`, then with `RELU` a ReLU on `o` (the fused BatchNorm + ReLU of the networks).
 #[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-#[allow(clippy::too_many_arguments)]
 pub fn batchnorm_rows<const RELU: bool>(
     o: &mut [f32],
     h: &mut [f32],
     x: &[f32],
-    mean: &[f32],
-    inv_std: &[f32],
-    gamma: &[f32],
-    beta: &[f32],
+    columns: &BatchNormColumns<'_>,
     d: usize,
 ) {
+    let &BatchNormColumns {
+        mean,
+        inv_std,
+        gamma,
+        beta,
+    } = columns;
     for ((orow, hrow), xrow) in o
         .chunks_exact_mut(d)
         .zip(h.chunks_exact_mut(d))
@@ -108,18 +136,20 @@ pub fn add_batchnorm_relu_grad_sums(
 
 /// [`batchnorm_backward_rows`] of the gradient masked by a following ReLU's output `out`.
 #[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-#[allow(clippy::too_many_arguments)]
 pub fn batchnorm_relu_backward_rows(
     gi: &mut [f32],
     g: &[f32],
     h: &[f32],
     out: &[f32],
-    k: &[f32],
-    n: f32,
-    sum_g: &[f32],
-    sum_gh: &[f32],
+    columns: &BatchNormGradColumns<'_>,
     d: usize,
 ) {
+    let &BatchNormGradColumns {
+        k,
+        n,
+        sum_g,
+        sum_gh,
+    } = columns;
     for (((girow, grow), hrow), orow) in gi
         .chunks_exact_mut(d)
         .zip(g.chunks_exact(d))
@@ -181,17 +211,19 @@ pub fn add_batchnorm_grad_sums(
 
 /// BatchNorm's input gradient, rows of width `d`: `gi = k * (n * g - sum_g - h * sum_gh)`.
 #[multiversion(targets("x86_64+avx512f+avx512bw+avx512vl+avx2+fma", "x86_64+avx2+fma"))]
-#[allow(clippy::too_many_arguments)]
 pub fn batchnorm_backward_rows(
     gi: &mut [f32],
     g: &[f32],
     h: &[f32],
-    k: &[f32],
-    n: f32,
-    sum_g: &[f32],
-    sum_gh: &[f32],
+    columns: &BatchNormGradColumns<'_>,
     d: usize,
 ) {
+    let &BatchNormGradColumns {
+        k,
+        n,
+        sum_g,
+        sum_gh,
+    } = columns;
     for ((girow, grow), hrow) in gi
         .chunks_exact_mut(d)
         .zip(g.chunks_exact(d))

@@ -11,7 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::Precision;
-use super::gemm::matmul;
+use super::gemm::{Dims, Operand, Output, matmul};
 use super::kernels;
 
 /// Training (batch statistics, caches for backward) or evaluation (running statistics).
@@ -318,16 +318,14 @@ impl Mlp {
             let (before, after) = self.acts.split_at_mut(i + 1);
             let input = &before[i][..batch * self.widths[i]];
             let output = &mut after[out_at - i - 1][..batch * self.widths[out_at]];
-            forward_layer(
-                &mut self.layers[i],
-                input,
-                output,
+            let pass = Pass {
                 batch,
                 stat_rows,
                 mode,
-                self.precision,
-                fused,
-            );
+                precision: self.precision,
+                relu_after: fused,
+            };
+            forward_layer(&mut self.layers[i], input, output, &pass);
             i = out_at;
         }
         let last = self.widths.len() - 1;
@@ -350,17 +348,21 @@ impl Mlp {
             let (w_in, w_out) = (self.widths[i], self.widths[end]);
             let g_out = &self.grad_a[..batch * w_out];
             let g_in = &mut self.grad_b[..batch * w_in];
-            backward_layer(
-                &mut self.layers[i],
+            let pass = BackwardPass {
+                batch,
+                input_grad: if i == 0 && !self.input_grad {
+                    InputGrad::Skip
+                } else {
+                    InputGrad::Compute
+                },
+                precision: self.precision,
+                relu_after: fused,
+            };
+            let values = (
                 &self.acts[i][..batch * w_in],
                 &self.acts[end][..batch * w_out],
-                g_out,
-                g_in,
-                batch,
-                i == 0 && !self.input_grad,
-                self.precision,
-                fused,
             );
+            backward_layer(&mut self.layers[i], values, (g_out, g_in), &pass);
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
             end = i;
         }
@@ -604,17 +606,44 @@ fn column_moments(x: &[f32], d: usize) -> (Vec<f32>, Vec<f32>) {
     (mean, var)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn forward_layer(
-    layer: &mut Layer,
-    input: &[f32],
-    output: &mut [f32],
+/// What one layer's forward pass needs besides its input and output.
+struct Pass {
+    /// Rows of the batch.
     batch: usize,
+    /// Rows BatchNorm takes its statistics over (the first `stat_rows`; see `forward_repeated`).
     stat_rows: usize,
     mode: Mode,
     precision: Precision,
+    /// A ReLU follows this layer and is fused into it.
     relu_after: bool,
-) {
+}
+
+/// Whether the backward pass of the first layer computes the gradient of the network's input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum InputGrad {
+    /// Compute it (a caller wants it, or the layer is not the first).
+    Compute,
+    /// Skip it: nobody reads it.
+    Skip,
+}
+
+/// What one layer's backward pass needs besides its values and gradients.
+struct BackwardPass {
+    batch: usize,
+    input_grad: InputGrad,
+    precision: Precision,
+    /// A ReLU follows this layer and is fused into it.
+    relu_after: bool,
+}
+
+fn forward_layer(layer: &mut Layer, input: &[f32], output: &mut [f32], pass: &Pass) {
+    let &Pass {
+        batch,
+        stat_rows,
+        mode,
+        precision,
+        relu_after,
+    } = pass;
     use rayon::prelude::*;
     match layer {
         Layer::Linear {
@@ -625,8 +654,19 @@ fn forward_layer(
             ..
         } => {
             fill_bias(output, bias);
+            let dims = Dims {
+                m: batch,
+                n: *out_dim,
+                k: *in_dim,
+            };
+            // y (batch x out) += x (batch x in) * W' (W stored out x in).
             matmul(
-                output, input, false, weight, true, batch, *out_dim, *in_dim, true, precision,
+                output,
+                Operand::plain(input),
+                Operand::transposed(weight),
+                dims,
+                Output::Accumulate,
+                precision,
             );
         }
         Layer::BatchNorm {
@@ -679,20 +719,21 @@ fn forward_layer(
                             (1.0 - BN_MOMENTUM) * running_var[j] + BN_MOMENTUM * unbiased;
                     }
                     xhat.resize(batch * d, 0.0);
-                    let (inv_std, gamma, beta) = (&*inv_std, &*gamma, &*beta);
+                    let columns = kernels::BatchNormColumns {
+                        mean: &mean,
+                        inv_std,
+                        gamma,
+                        beta,
+                    };
                     output
                         .par_chunks_mut(ROWS_PER_TASK * d)
                         .zip(xhat.par_chunks_mut(ROWS_PER_TASK * d))
                         .zip(input.par_chunks(ROWS_PER_TASK * d))
                         .for_each(|((o, h), x)| {
                             if relu_after {
-                                kernels::batchnorm_rows::<true>(
-                                    o, h, x, &mean, inv_std, gamma, beta, d,
-                                )
+                                kernels::batchnorm_rows::<true>(o, h, x, &columns, d)
                             } else {
-                                kernels::batchnorm_rows::<false>(
-                                    o, h, x, &mean, inv_std, gamma, beta, d,
-                                )
+                                kernels::batchnorm_rows::<false>(o, h, x, &columns, d)
                             }
                         });
                 }
@@ -713,18 +754,20 @@ fn forward_layer(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Backward through one layer: `(input, output)` are its forward values, `(g_out, g_in)` the
+/// gradient arriving at its output and the one it passes to its input.
 fn backward_layer(
     layer: &mut Layer,
-    input: &[f32],
-    output: &[f32],
-    g_out: &[f32],
-    g_in: &mut [f32],
-    batch: usize,
-    skip_input_grad: bool,
-    precision: Precision,
-    relu_after: bool,
+    (input, output): (&[f32], &[f32]),
+    (g_out, g_in): (&[f32], &mut [f32]),
+    pass: &BackwardPass,
 ) {
+    let &BackwardPass {
+        batch,
+        input_grad,
+        precision,
+        relu_after,
+    } = pass;
     match layer {
         Layer::Linear {
             in_dim,
@@ -735,25 +778,36 @@ fn backward_layer(
             ..
         } => {
             // dW (out x in) = g^T (out x batch) * x (batch x in)
+            let dims = Dims {
+                m: *out_dim,
+                n: *in_dim,
+                k: batch,
+            };
             matmul(
                 grad_weight,
-                g_out,
-                true,
-                input,
-                false,
-                *out_dim,
-                *in_dim,
-                batch,
-                false,
+                Operand::transposed(g_out),
+                Operand::plain(input),
+                dims,
+                Output::Overwrite,
                 precision,
             );
             column_sums_in_halves(g_out, *out_dim, grad_bias);
-            if skip_input_grad {
+            if input_grad == InputGrad::Skip {
                 return;
             }
             // dx (batch x in) = g (batch x out) * W (out x in)
+            let dims = Dims {
+                m: batch,
+                n: *in_dim,
+                k: *out_dim,
+            };
             matmul(
-                g_in, g_out, false, weight, false, batch, *in_dim, *out_dim, false, precision,
+                g_in,
+                Operand::plain(g_out),
+                Operand::plain(weight),
+                dims,
+                Output::Overwrite,
+                precision,
             );
         }
         Layer::BatchNorm {
@@ -778,7 +832,12 @@ fn backward_layer(
                 .zip(inv_std.iter())
                 .map(|(g, s)| g * s / n)
                 .collect();
-            let (sum_g, sum_gh) = (&*grad_beta, &*grad_gamma);
+            let columns = kernels::BatchNormGradColumns {
+                k: &k,
+                n,
+                sum_g: grad_beta,
+                sum_gh: grad_gamma,
+            };
             let rows = ROWS_PER_TASK * d;
             match relu_out {
                 Some(o) => g_in
@@ -786,14 +845,14 @@ fn backward_layer(
                     .zip(g_out.par_chunks(rows))
                     .zip(xhat.par_chunks(rows).zip(o.par_chunks(rows)))
                     .for_each(|((gi, g), (h, o))| {
-                        kernels::batchnorm_relu_backward_rows(gi, g, h, o, &k, n, sum_g, sum_gh, d)
+                        kernels::batchnorm_relu_backward_rows(gi, g, h, o, &columns, d)
                     }),
                 None => g_in
                     .par_chunks_mut(rows)
                     .zip(g_out.par_chunks(rows))
                     .zip(xhat.par_chunks(rows))
                     .for_each(|((gi, g), h)| {
-                        kernels::batchnorm_backward_rows(gi, g, h, &k, n, sum_g, sum_gh, d)
+                        kernels::batchnorm_backward_rows(gi, g, h, &columns, d)
                     }),
             }
         }

@@ -427,7 +427,11 @@ fn bf16_products_give_the_f32_outputs_and_gradients_to_bf16_accuracy() {
     let (out32, grad32) = wide_gradients(Precision::F32);
     let (out16, grad16) = wide_gradients(Precision::Bf16);
     if !bf16_available() {
-        eprintln!("SKIP: no AMX here, Bf16 runs as F32");
+        #[cfg(target_arch = "x86_64")]
+        crate::testing::skip(
+            "no AMX here, Bf16 runs as F32",
+            crate::nn::amx::tests::amx_prerequisite(),
+        );
         assert_eq!(grad16, grad32);
         return;
     }
