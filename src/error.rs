@@ -164,7 +164,7 @@ pub enum SiftError {
     },
     /// Loading the dataset would need more memory than the machine has available.
     #[error(
-        "{path}: loading {transitions} transitions needs {needed_bytes} bytes of memory, {available_bytes} are available; load a part with --episodes START..END"
+        "{path}: loading {transitions} transitions needs {needed_bytes} bytes of memory, {available_bytes} are available; load a part of its episodes"
     )]
     OutOfMemory {
         /// The dataset.
@@ -177,7 +177,7 @@ pub enum SiftError {
         available_bytes: u64,
     },
     /// The target of a write exists and replacing it was not asked for.
-    #[error("{path}: already exists (pass --force to replace it)")]
+    #[error("{path}: already exists")]
     Exists {
         /// The target.
         path: PathBuf,
@@ -193,6 +193,14 @@ pub enum SiftError {
     /// An argument is out of range (for example an episode range past the end).
     #[error("{0}")]
     InvalidArgument(String),
+    /// A filter setting is invalid or does not fit the others or the data.
+    #[error("filter setting '{setting}': {message}")]
+    FilterSetting {
+        /// The setting: a field of the filter configuration (`statistic`, `threshold`, ...).
+        setting: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
     /// The operation was cancelled by the caller.
     #[error("cancelled")]
     Cancelled,
@@ -222,6 +230,7 @@ impl SiftError {
             SiftError::OutOfMemory { .. } => "OutOfMemory",
             SiftError::Write { .. } => "Write",
             SiftError::InvalidArgument(_) => "InvalidArgument",
+            SiftError::FilterSetting { .. } => "FilterSetting",
             SiftError::Cancelled => "Cancelled",
         }
     }

@@ -20,10 +20,13 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            // One line: the error and its causes, as the brief asks of bad input.
+            // One line: the error and its causes, then the flag that helps, if one does.
             #[allow(clippy::print_stderr)]
             {
-                eprintln!("error: {e:#}");
+                match cli::hint(&e) {
+                    Some(hint) => eprintln!("error: {e:#} ({hint})"),
+                    None => eprintln!("error: {e:#}"),
+                }
             }
             ExitCode::FAILURE
         }

@@ -1,4 +1,5 @@
-//! Memory advice for the large buffers of a load (the only `unsafe` in Sift besides opening LMDB).
+//! Memory advice for the large buffers of a load. Its `unsafe` is one of the few places that
+//! have any (docs/ARCHITECTURE.md lists them); each block says why it is sound.
 //!
 //! Two kernel hints make a full-scale load fast and lean on this machine, where a 4 KiB page fault
 //! costs about 5 us (2 GB of observations = 500 k faults = 2.7 s):

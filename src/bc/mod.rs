@@ -5,13 +5,15 @@
 //! computes.
 
 pub mod policy;
+pub mod record;
 pub mod train;
 
 pub use policy::{POLICY_VERSION, Policy, PolicyMeta, bc_spec};
+pub use record::{Provenance, SplitRecord, TrainingRecord};
 pub use train::{
     BcConfig, BcOutcome, BcProgress, CurvePoint, Phase, PhaseConfig, PhaseLength, Split,
     split_episodes, train,
 };
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -14,7 +14,7 @@ use crate::nn::Mode;
 /// Push/v1 episodes with random joint positions and the action
 /// `a[f, j] = 0.3 tanh(2 q[f, j] + 0.5 q[f, (j + 1) % 3])`: the same function for every finger,
 /// so the rotated copies obey it too (the symmetry permutes fingers in both).
-fn teacher_dataset(n_episodes: usize, len: usize, seed: u64) -> Dataset {
+pub(crate) fn teacher_dataset(n_episodes: usize, len: usize, seed: u64) -> Dataset {
     let layout = Layout::new(Task::Push, LayoutKind::V1);
     let d = layout.obs_dim();
     let n = n_episodes * len;
@@ -64,7 +64,7 @@ fn teacher_dataset(n_episodes: usize, len: usize, seed: u64) -> Dataset {
     .unwrap()
 }
 
-fn small_config(steps: usize, augment: bool) -> BcConfig {
+pub(crate) fn small_config(steps: usize, augment: bool) -> BcConfig {
     BcConfig {
         hidden: vec![64, 64],
         batch: 256,
@@ -84,7 +84,7 @@ fn small_config(steps: usize, augment: bool) -> BcConfig {
     }
 }
 
-fn run(ds: &Dataset, config: &BcConfig) -> BcOutcome {
+pub(crate) fn run(ds: &Dataset, config: &BcConfig) -> BcOutcome {
     let episodes: Vec<usize> = (0..ds.n_episodes()).collect();
     train(
         ds,
@@ -248,42 +248,4 @@ fn the_split_is_seeded_sorted_and_disjoint() {
     assert!(split_episodes(&[4], 0.5, 0).val.is_empty());
     assert_eq!(split_episodes(&[4, 5], 0.01, 0).val.len(), 1);
     assert!(split_episodes(&eps, 0.0, 0).val.is_empty());
-}
-
-#[test]
-fn the_written_policy_directory_reads_back_to_the_same_actions() {
-    let ds = teacher_dataset(5, 60, 8);
-    let mut out = run(&ds, &small_config(30, true));
-    let dir = tempfile::tempdir().unwrap();
-    let target = dir.path().join("p");
-    crate::formats::policy::write_policy(
-        &target,
-        &out.policy,
-        out.pretrained.as_ref(),
-        Some(&serde_json::json!({"curve": out.curve})),
-        crate::formats::Overwrite::Refuse,
-    )
-    .unwrap();
-    let mut back = crate::formats::policy::read_policy(&target).unwrap();
-    assert_eq!(back.meta(), out.policy.meta());
-    let obs = &ds.observations()[..11 * ds.obs_dim()];
-    let mut a = vec![0.0f32; 11 * ACTION_DIM];
-    let mut b = a.clone();
-    out.policy.act(obs, &mut a).unwrap();
-    back.act(obs, &mut b).unwrap();
-    assert_eq!(a, b);
-    let pre = crate::formats::policy::read_policy(&target.join("pretrained")).unwrap();
-    assert_eq!(pre.meta().obs_mean, out.policy.meta().obs_mean);
-    // A policy.json that does not fit its weights is refused, naming the file.
-    let mut meta: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(target.join("policy.json")).unwrap()).unwrap();
-    meta["obs_std"][3] = serde_json::json!(0.0);
-    std::fs::write(target.join("policy.json"), meta.to_string()).unwrap();
-    let err = crate::formats::policy::read_policy(&target)
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("policy.json") && err.contains("obs_std[3]"),
-        "{err}"
-    );
 }

@@ -10,7 +10,7 @@ use sift::dataset::RowSource;
 use sift::formats::WriteOptions;
 use sift::symmetry::Augmented;
 
-use super::DatasetArgs;
+use super::common::DatasetArgs;
 
 /// Arguments of `sift augment`.
 #[derive(Debug, Args)]
@@ -18,7 +18,7 @@ pub struct AugmentArgs {
     #[command(flatten)]
     data: DatasetArgs,
     #[command(flatten)]
-    output: super::OutputArgs,
+    output: super::common::OutputArgs,
     /// Labels of the source; each copy inherits its episode's label in a sidecar beside the
     /// target. The sidecar beside the source is used if present.
     #[arg(long)]
@@ -28,13 +28,11 @@ pub struct AugmentArgs {
 /// Runs `sift augment`.
 pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
     let ds = args.data.load()?;
-    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
-    if let Some(l) = &labels {
-        l.for_dataset(&ds)?;
-    }
+    let labels =
+        super::common::labels_for_output(&args.data, args.labels.as_deref(), &ds, &args.output)?;
     // Streams: each chunk is rotated as the writer asks for it, never the whole x3 in memory.
     let augmented = Augmented::new(&ds);
-    super::write_v1_with_bar(
+    super::common::write_v1_with_bar(
         &augmented,
         &args.output.out,
         &WriteOptions::like_source(ds.origin()),
@@ -51,7 +49,13 @@ pub fn run(args: &AugmentArgs) -> Result<ExitCode> {
             .iter()
             .map(|p| ds.episodes()[p.source_episode].len)
             .collect();
-        super::write_labels_beside(&l, &args.output.out, &episodes, &lens, args.output.force)?;
+        super::common::write_labels_beside(
+            &l,
+            &args.output.out,
+            &episodes,
+            &lens,
+            args.output.force,
+        )?;
     }
     eprintln!(
         "wrote {}: {} episodes ({} raw x 3: raw, -120, -240), {} transitions",

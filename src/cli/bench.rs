@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
+use super::common::PrecisionArg;
 use sift::dataset::{RowSource, Tiled};
 use sift::formats::{self, ReadOptions, WriteOptions};
 
@@ -52,7 +52,7 @@ pub struct ExportBenchArgs {
     out: PathBuf,
     /// Output format.
     #[arg(long, value_enum, default_value = "zarr")]
-    format: super::export::FormatArg,
+    format: super::common::FormatArg,
     /// x3 with the rotated copies.
     #[arg(long)]
     augment: bool,
@@ -157,24 +157,6 @@ pub struct NnArgs {
     /// Arithmetic of the matrix products: f32, or bf16 operands with f32 sums (AMX).
     #[arg(long, value_enum, default_value_t = PrecisionArg::Bf16)]
     precision: PrecisionArg,
-}
-
-/// `--precision` of the commands that train networks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PrecisionArg {
-    /// f32 operands and sums.
-    F32,
-    /// bf16 operands, f32 sums, on Intel AMX (f32 where the CPU has none).
-    Bf16,
-}
-
-impl From<PrecisionArg> for sift::nn::Precision {
-    fn from(p: PrecisionArg) -> Self {
-        match p {
-            PrecisionArg::F32 => sift::nn::Precision::F32,
-            PrecisionArg::Bf16 => sift::nn::Precision::Bf16,
-        }
-    }
 }
 
 #[derive(Serialize)]
@@ -338,28 +320,6 @@ pub struct LoadArgs {
     dataset: PathBuf,
 }
 
-/// A progress bar on stderr (hidden when stderr is not a terminal).
-pub fn progress_bar(message: &'static str) -> ProgressBar {
-    let bar = ProgressBar::new(0);
-    if let Ok(style) =
-        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} chunks ({elapsed})")
-    {
-        bar.set_style(style.progress_chars("=> "));
-    }
-    bar.set_message(message);
-    bar
-}
-
-/// Prints a line above the bar, or plainly on stderr when the bar is hidden (not a terminal),
-/// so logs of a non-interactive run keep the phase and turn lines.
-pub fn bar_line(bar: &ProgressBar, line: String) {
-    if bar.is_hidden() {
-        eprintln!("{line}");
-    } else {
-        bar.println(line);
-    }
-}
-
 fn peak_rss_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
@@ -424,8 +384,12 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
         BenchCommand::Tile(args) => {
             let src = formats::read(&args.src, &ReadOptions::default())?;
             let tiled = Tiled::to_transitions(&src, args.transitions);
+            let labels = super::common::labels_for(&args.src, None)?;
+            if labels.is_some() {
+                super::common::refuse_labels_beside(&args.out, args.force)?;
+            }
             let t0 = Instant::now();
-            super::write_v1_with_bar(
+            super::common::write_v1_with_bar(
                 &tiled,
                 &args.out,
                 &WriteOptions::default(),
@@ -436,10 +400,10 @@ pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
             let seconds = t0.elapsed().as_secs_f64();
             // The source's labels, repeated like its episodes, so that `sift filter` on the
             // tiled file prints its confusion matrices.
-            if let Some(labels) = super::labels_for(&args.src, None)? {
+            if let Some(labels) = labels {
                 let sources = tiled.source_episodes();
                 let lens: Vec<usize> = sources.iter().map(|&e| src.episodes()[e].len).collect();
-                super::write_labels_beside(&labels, &args.out, sources, &lens, args.force)?;
+                super::common::write_labels_beside(&labels, &args.out, sources, &lens, args.force)?;
             }
             let n = tiled.n_rows();
             let raw_bytes = n * (src.obs_dim() + 9 + 1) * 4 + n;

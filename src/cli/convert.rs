@@ -8,7 +8,7 @@ use clap::Args;
 
 use sift::formats::WriteOptions;
 
-use super::DatasetArgs;
+use super::common::DatasetArgs;
 
 /// Arguments of `sift convert`.
 #[derive(Debug, Args)]
@@ -16,7 +16,7 @@ pub struct ConvertArgs {
     #[command(flatten)]
     data: DatasetArgs,
     #[command(flatten)]
-    output: super::OutputArgs,
+    output: super::common::OutputArgs,
     /// Labels of the source; a renumbered sidecar is written beside the target. The sidecar
     /// beside the source is used if present.
     #[arg(long)]
@@ -26,11 +26,9 @@ pub struct ConvertArgs {
 /// Runs `sift convert`.
 pub fn run(args: &ConvertArgs) -> Result<ExitCode> {
     let ds = args.data.load()?;
-    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
-    if let Some(l) = &labels {
-        l.for_dataset(&ds)?;
-    }
-    super::write_v1_with_bar(
+    let labels =
+        super::common::labels_for_output(&args.data, args.labels.as_deref(), &ds, &args.output)?;
+    super::common::write_v1_with_bar(
         &ds,
         &args.output.out,
         &WriteOptions::like_source(ds.origin()),
@@ -41,7 +39,13 @@ pub fn run(args: &ConvertArgs) -> Result<ExitCode> {
         let first = ds.origin().first_episode;
         let episodes: Vec<usize> = (first..first + ds.n_episodes()).collect();
         let lens: Vec<usize> = ds.episodes().iter().map(|e| e.len).collect();
-        super::write_labels_beside(&l, &args.output.out, &episodes, &lens, args.output.force)?;
+        super::common::write_labels_beside(
+            &l,
+            &args.output.out,
+            &episodes,
+            &lens,
+            args.output.force,
+        )?;
     }
     eprintln!(
         "wrote {}: {} episodes, {} transitions",

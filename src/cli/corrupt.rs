@@ -43,7 +43,7 @@ pub struct CorruptArgs {
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// Episodes of it in the bases, as `START..END`.
-    #[arg(long, value_parser = super::parse_range, default_value = "0..3")]
+    #[arg(long, value_parser = super::common::parse_range, default_value = "0..3")]
     episodes: std::ops::Range<usize>,
     /// Number of cases.
     #[arg(long, default_value_t = 1000)]
@@ -580,7 +580,10 @@ pub fn run(args: &CorruptArgs) -> Result<ExitCode> {
     if args.worker {
         return worker(args, &targets);
     }
-    let source = args.dataset.clone().unwrap_or_else(super::sample_path);
+    let source = args
+        .dataset
+        .clone()
+        .unwrap_or_else(super::common::sample_path);
     let ds = formats::read(
         &source,
         &ReadOptions {

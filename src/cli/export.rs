@@ -5,33 +5,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
-use clap::{Args, ValueEnum};
+use clap::Args;
 
 use sift::export::{ExportFormat, ExportRequest};
+use sift::workspace::{OpenRequest, ResultChoice, Workspace};
 
-use super::DatasetArgs;
-
-/// Output formats.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum FormatArg {
-    /// The official v1 format (Zarr v2 in LMDB).
-    Zarr,
-    /// NumPy `.npz` with D4RL keys plus `episode_ends`.
-    Npz,
-    /// MCAP: Foxglove transforms and scene plus every transition (readable by Sift again).
-    Mcap,
-}
-
-impl FormatArg {
-    /// The library's format.
-    pub fn format(self) -> ExportFormat {
-        match self {
-            FormatArg::Zarr => ExportFormat::V1,
-            FormatArg::Npz => ExportFormat::Npz,
-            FormatArg::Mcap => ExportFormat::Mcap,
-        }
-    }
-}
+use super::common::{DatasetArgs, FormatArg};
 
 /// Arguments of `sift export`.
 #[derive(Debug, Args)]
@@ -42,7 +21,7 @@ pub struct ExportArgs {
     #[arg(long)]
     result: PathBuf,
     #[command(flatten)]
-    output: super::OutputArgs,
+    output: super::common::OutputArgs,
     /// Also write each episode's -120 and -240 degree copies (x3 the data).
     #[arg(long)]
     augment: bool,
@@ -57,32 +36,35 @@ pub struct ExportArgs {
 
 /// Runs `sift export`.
 pub fn run(args: &ExportArgs) -> Result<ExitCode> {
-    let ds = args.data.load()?;
-    let loaded = sift::formats::result::read_result(&args.result, &ds)?;
-    for w in &loaded.warnings {
+    let request = OpenRequest {
+        dataset: args.data.dataset.clone(),
+        read: args.data.read_options(),
+        labels: args.labels.clone(),
+        result: ResultChoice::File(args.result.clone()),
+    };
+    let ws = Workspace::open(&request, &|_| {})?;
+    for w in &ws.warnings {
         eprintln!("warning: {w}");
     }
-    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
-    if let Some(l) = &labels {
-        l.for_dataset(&ds)?;
-    }
-    let wrote_labels = labels.is_some();
+    let wrote_labels = ws.labels.is_some();
     let format = args.format.map_or_else(
         || ExportFormat::for_path(&args.output.out),
         FormatArg::format,
     );
-    let episodes: Vec<usize> = (0..ds.n_episodes())
-        .filter(|&i| loaded.selected[i])
-        .collect();
+    let episodes = ws
+        .file_selection
+        .as_deref()
+        .map(sift::selection::episodes_of)
+        .unwrap_or_default();
     let request = ExportRequest {
         episodes,
         augment: args.augment,
         format,
-        overwrite: super::overwrite(args.output.force),
-        labels,
+        overwrite: super::common::overwrite(args.output.force),
+        labels: ws.labels.clone(),
     };
-    let bar = super::bench::progress_bar("exporting");
-    let summary = sift::export::export(&ds, &request, &args.output.out, &|done, total| {
+    let bar = super::common::progress_bar("exporting");
+    let summary = sift::export::export(&ws.ds, &request, &args.output.out, &|done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
         Ok(())

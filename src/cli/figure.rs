@@ -24,7 +24,7 @@ pub enum FigureCommand {
 #[derive(Debug, Args)]
 pub struct SymmetryArgs {
     #[command(flatten)]
-    data: super::DatasetArgs,
+    data: super::common::DatasetArgs,
     /// The episode to draw.
     #[arg(long, default_value_t = 0)]
     episode: usize,
@@ -169,7 +169,7 @@ pub fn run(cmd: &FigureCommand) -> Result<ExitCode> {
             formats::write_text(
                 &args.out,
                 &symmetry_svg(&ds, args.episode),
-                super::overwrite(args.force),
+                super::common::overwrite(args.force),
             )?;
             eprintln!("wrote {}", args.out.display());
         }

@@ -7,12 +7,14 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 
-use sift::filter::{
-    self, EpochSize, FilterConfig, NegativeMix, Progress, SeedRule, Statistic, Threshold,
-};
+use sift::filter::{self, EpochSize, Progress, Statistic};
 use sift::selection::{Confusion, RankingQuality};
+use sift::workspace::{
+    FilterOptions, NegativeKinds, OpenRequest, Recipe, ResultChoice, SeedChoice, ThresholdChoice,
+    Workspace,
+};
 
-use super::DatasetArgs;
+use super::common::DatasetArgs;
 
 /// Which negatives to synthesise.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -69,7 +71,7 @@ pub struct FilterArgs {
     #[command(flatten)]
     data: DatasetArgs,
     #[command(flatten)]
-    output: super::OutputArgs,
+    output: super::common::OutputArgs,
     /// Ground-truth labels, to print confusion matrices (the sidecar is used if present).
     #[arg(long)]
     labels: Option<PathBuf>,
@@ -121,91 +123,80 @@ pub struct FilterArgs {
     ensemble: usize,
     /// Arithmetic of the network's matrix products: bf16 operands with f32 sums on Intel AMX
     /// (f32 where the CPU has none), or f32 throughout.
-    #[arg(long, value_enum, default_value_t = crate::cli::bench::PrecisionArg::Bf16)]
-    precision: crate::cli::bench::PrecisionArg,
+    #[arg(long, value_enum, default_value_t = super::common::PrecisionArg::Bf16)]
+    precision: super::common::PrecisionArg,
 }
 
 /// One line of a confusion matrix report.
 fn confusion_line(c: &Confusion, name: &str) -> String {
     format!(
-        "  {name:<8} selected {:>4}  TP {:>4} FP {:>4} TN {:>4} FN {:>4}  precision {:.3} recall {:.3} accuracy {:.3}",
+        "  {name:<8} selected {:>4}  TP {:>4} FP {:>4} TN {:>4} FN {:>4}  precision {} recall {:.3} accuracy {:.3}",
         c.selected(),
         c.tp,
         c.fp,
         c.tn,
         c.r#fn,
-        c.precision(),
+        c.precision()
+            .map_or("n/a".to_string(), |p| format!("{p:.3}")),
         c.recall(),
         c.accuracy()
     )
 }
 
+impl FilterArgs {
+    /// The flags as overrides of the recipe.
+    fn options(&self) -> FilterOptions {
+        FilterOptions {
+            recipe: match self.recipe {
+                RecipeArg::Paper => Recipe::Paper,
+                RecipeArg::Sift => Recipe::Sift,
+            },
+            seed: Some(self.seed),
+            seed_rule: Some(if self.seed_reward_rule {
+                SeedChoice::RewardRule
+            } else {
+                SeedChoice::TopFraction(self.seed_top)
+            }),
+            negatives: Some(match self.negatives {
+                NegativesArg::Winners => NegativeKinds::Winners,
+                NegativesArg::Paper => NegativeKinds::Paper,
+            }),
+            // The flag adds real negatives; without it the recipe decides.
+            real_negatives: self.real_negatives.then_some(true),
+            epochs: self.epochs,
+            epoch_size: Some(match self.epoch_size {
+                EpochSizeArg::Winners => EpochSize::Winners,
+                EpochSizeArg::EveryPositive => EpochSize::EveryPositive,
+            }),
+            max_turns: self.max_turns,
+            max_growth: self.max_growth.map(Some),
+            statistic: self.statistic.map(Statistic::from),
+            threshold: match (self.theta, self.adaptive) {
+                (_, true) => Some(ThresholdChoice::Adaptive),
+                (Some(theta), false) => Some(ThresholdChoice::Fixed(theta)),
+                (None, false) => None,
+            },
+            ensemble: Some(self.ensemble),
+            precision: Some(self.precision.into()),
+        }
+    }
+}
+
 /// Runs `sift filter`.
 pub fn run(args: &FilterArgs) -> Result<ExitCode> {
-    super::refuse_existing(&args.output.out, args.output.force)?;
-    let ds = args.data.load()?;
-    let expert = super::expert_mask(&args.data.dataset, args.labels.as_deref(), &ds)?;
-    let mut config = FilterConfig::for_task(ds.layout().task);
-    config.seed = args.seed;
-    config.seed_rule = if args.seed_reward_rule {
-        SeedRule::reward_rule(ds.layout().task)
-    } else {
-        SeedRule::TopFraction {
-            fraction: args.seed_top,
-        }
+    super::common::refuse_existing(&args.output.out, args.output.force)?;
+    let request = OpenRequest {
+        dataset: args.data.dataset.clone(),
+        read: args.data.read_options(),
+        labels: args.labels.clone(),
+        result: ResultChoice::Without,
     };
-    config.negatives = match args.negatives {
-        NegativesArg::Winners => NegativeMix::winners(),
-        NegativesArg::Paper => NegativeMix::paper(),
-    };
-    if args.recipe == RecipeArg::Sift {
-        let sift = FilterConfig::sift_recipe(ds.layout().task);
-        config.statistic = sift.statistic;
-        config.threshold = sift.threshold;
-        config.negatives.low_confidence_transition = sift.negatives.low_confidence_transition;
-        config.max_growth = sift.max_growth;
-    }
-    let recipe_statistic = config.statistic;
-    if let Some(s) = args.statistic {
-        config.statistic = s.into();
-    }
-    if config.statistic != recipe_statistic && args.theta.is_none() && !args.adaptive {
-        anyhow::bail!(
-            "--statistic {} needs --theta (or --adaptive): the recipe's theta_conf is a \
-             threshold on the {}, and the {} lives on another scale (docs/RESULTS.md)",
-            config.statistic.name(),
-            recipe_statistic.label(),
-            config.statistic.label()
-        );
-    }
-    if let Some(theta) = args.theta {
-        config.threshold = Threshold::Fixed { theta };
-    }
-    if args.adaptive {
-        config.threshold = Threshold::Adaptive { cap: 0.96 };
-    }
-    config.ensemble = args.ensemble;
-    config.precision = args.precision.into();
-    if args.real_negatives {
-        config.negatives.low_confidence_transition = 1.0;
-    }
-    if let Some(e) = args.epochs {
-        config.epochs = e;
-    }
-    config.epoch_size = match args.epoch_size {
-        EpochSizeArg::Winners => EpochSize::Winners,
-        EpochSizeArg::EveryPositive => EpochSize::EveryPositive,
-    };
-    if let Some(g) = args.max_growth {
-        anyhow::ensure!(g >= 1.0, "--max-growth {g}: a factor of at least 1");
-        config.max_growth = Some(g);
-    }
-    if let Some(t) = args.max_turns {
-        config.max_turns = t;
-    }
-    let bar = super::bench::progress_bar("filter");
+    let ws = Workspace::open(&request, &|_| {})?;
+    let ds = &*ws.ds;
+    let config = args.options().config(ds.layout().task)?;
+    let bar = super::common::progress_bar("filter");
     let cancel = AtomicBool::new(false);
-    let outcome = filter::run(&ds, &config, &cancel, &mut |p| match p {
+    let outcome = filter::run(ds, &config, &cancel, &mut |p| match p {
         Progress::Turn { turn, n_positive } => {
             bar.set_message(format!("turn {turn}: {n_positive} positives"));
             bar.set_position(0);
@@ -227,7 +218,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             left,
             ..
         } => {
-            super::bench::bar_line(
+            super::common::bar_line(
                 &bar,
                 format!("turn {turn}: {n_selected} episodes selected (+{entered} -{left})"),
             );
@@ -240,7 +231,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         &args.output.out,
         result,
         Some(&outcome.step_probabilities),
-        super::overwrite(args.output.force),
+        super::common::overwrite(args.output.force),
     )?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
     outln!(
@@ -253,7 +244,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         result.turns.len(),
         args.output.out.display()
     );
-    if let Some(expert) = expert {
+    if let Some(expert) = &ws.expert {
         let first = ds.origin().first_episode;
         let as_mask = |indices: &[usize]| {
             let mut m = vec![false; ds.n_episodes()];
@@ -265,19 +256,19 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
         outln!(
             "{}",
-            confusion_line(&Confusion::of(&selected, &expert), "sift")
+            confusion_line(&Confusion::of(&selected, expert), "sift")
         );
         outln!(
             "{}",
             confusion_line(
-                &Confusion::of(&as_mask(&result.baselines.top10), &expert),
+                &Confusion::of(&as_mask(&result.baselines.top10), expert),
                 "top10"
             )
         );
         outln!(
             "{}",
             confusion_line(
-                &Confusion::of(&as_mask(&result.baselines.top50), &expert),
+                &Confusion::of(&as_mask(&result.baselines.top50), expert),
                 "top50"
             )
         );
@@ -285,10 +276,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         let column = |get: fn(&filter::EpisodeScore) -> f64| -> Vec<f64> {
             result.episodes.iter().map(get).collect()
         };
-        let returns: Vec<f64> = sift::dataset::stats::episode_stats(&ds)
-            .iter()
-            .map(|s| s.return_)
-            .collect();
+        let returns = ws.returns.clone();
         outln!("with hindsight (the labels choosing the threshold):");
         // The confidence (mean p), the other episode statistics of p, and the return.
         for (name, score) in [
@@ -297,7 +285,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             ("p10 p", column(|e| e.p10)),
             ("return", returns),
         ] {
-            if let Some(q) = RankingQuality::of(&score, &expert) {
+            if let Some(q) = RankingQuality::of(&score, expert) {
                 outln!(
                     "  {name:<8} ranking AUC {:.3}; best cut {:.4}: {}",
                     q.auc,

@@ -11,7 +11,7 @@ use sift::dataset::labels::EpisodeLabel;
 use sift::dataset::stats::{EpisodeStats, Histogram, episode_stats};
 use sift::dataset::{ACTION_DIM, Dataset};
 
-use super::DatasetArgs;
+use super::common::DatasetArgs;
 
 /// Arguments of `sift inspect`.
 #[derive(Debug, Args)]
@@ -87,7 +87,7 @@ struct Summary<'a> {
 /// Runs `sift inspect`.
 pub fn run(args: &InspectArgs) -> Result<ExitCode> {
     let ds = args.data.load()?;
-    let labels = super::labels_for(&args.data.dataset, args.labels.as_deref())?;
+    let labels = super::common::labels_for(&args.data.dataset, args.labels.as_deref())?;
     let rows = match &labels {
         Some(l) => Some(l.for_dataset(&ds)?),
         None => None,

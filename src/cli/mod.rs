@@ -12,6 +12,7 @@ macro_rules! outln {
 mod act;
 mod augment;
 mod bench;
+mod common;
 mod convert;
 mod corrupt;
 mod export;
@@ -25,17 +26,12 @@ mod validate;
 #[cfg(feature = "app")]
 mod view;
 
-use std::ops::Range;
-use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[cfg(not(feature = "app"))]
 use anyhow::bail;
 use anyhow::{Context, Result};
-use clap::{Args, Parser, Subcommand, ValueEnum};
-
-use sift::formats::{self, ReadOptions};
-use sift::{Dataset, LayoutKind};
+use clap::{Parser, Subcommand};
 
 /// Find the expert inside mixed-quality offline TriFinger datasets.
 #[derive(Debug, Parser)]
@@ -77,175 +73,24 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
-/// The field order of the observation, for `--layout`.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum LayoutArg {
-    /// trifinger_rl_datasets v1.
-    V1,
-    /// rrc_2022_datasets.
-    Rrc22,
-}
-
-impl LayoutArg {
-    /// The library's layout kind.
-    pub fn kind(self) -> LayoutKind {
-        match self {
-            LayoutArg::V1 => LayoutKind::V1,
-            LayoutArg::Rrc22 => LayoutKind::Rrc22,
-        }
-    }
-}
-
-/// How to open a dataset; shared by every subcommand that reads one.
-#[derive(Debug, Args)]
-pub struct DatasetArgs {
-    /// The dataset: a v1 `.zarr` (LMDB) directory, a Zarr directory store or an RRC22 `.hdf5`.
-    pub dataset: PathBuf,
-    /// Load only these episodes, as `START..END` (end exclusive).
-    #[arg(long, value_parser = parse_range)]
-    pub episodes: Option<Range<usize>>,
-    /// Use this observation layout instead of detecting it.
-    #[arg(long, value_enum)]
-    pub layout: Option<LayoutArg>,
-    /// Keep observations as stored instead of clipping them to the observation-space bounds.
-    #[arg(long)]
-    pub no_clip: bool,
-    /// Accept NaN and infinity in the arrays instead of refusing the file.
-    #[arg(long)]
-    pub allow_nan: bool,
-}
-
-fn parse_range(s: &str) -> Result<Range<usize>, String> {
-    let (a, b) = s
-        .split_once("..")
-        .ok_or_else(|| format!("'{s}' is not START..END"))?;
-    let a: usize = a.parse().map_err(|_| format!("'{a}' is not an index"))?;
-    let b: usize = b.parse().map_err(|_| format!("'{b}' is not an index"))?;
-    if a >= b {
-        return Err(format!("empty range {a}..{b}"));
-    }
-    Ok(a..b)
-}
-
-impl DatasetArgs {
-    /// Reads the dataset with these options.
-    pub fn load(&self) -> Result<Dataset> {
-        self.load_clipped(!self.no_clip)
-    }
-
-    /// Reads the dataset, clipping or not regardless of `--no-clip`.
-    pub fn load_clipped(&self, clip: bool) -> Result<Dataset> {
-        let options = ReadOptions {
-            clip,
-            episodes: self.episodes.clone(),
-            layout: self.layout.map(LayoutArg::kind),
-            allow_non_finite: self.allow_nan,
-        };
-        Ok(formats::read(&self.dataset, &options)?)
-    }
-}
-
-/// Labels to use: the explicit `--labels`, else the sidecar beside the dataset if it exists.
-pub fn labels_for(
-    dataset: &Path,
-    explicit: Option<&Path>,
-) -> Result<Option<sift::dataset::labels::Labels>> {
-    let path = match explicit {
-        Some(p) => p.to_path_buf(),
-        None => {
-            let sidecar = formats::labels_sidecar(dataset);
-            if !sidecar.is_file() {
-                return Ok(None);
-            }
-            sidecar
-        }
-    };
-    Ok(Some(formats::read_labels(&path)?))
-}
-
-/// Refuses an existing target before minutes of work, not after (unless `--force`).
-pub fn refuse_existing(out: &Path, force: bool) -> Result<()> {
-    if !force && std::fs::symlink_metadata(out).is_ok() {
-        return Err(sift::SiftError::Exists {
-            path: out.to_path_buf(),
-        }
-        .into());
-    }
-    Ok(())
-}
-
-/// Which episodes of `ds` the labels call expert, when there are labels (`--labels` or the
-/// sidecar).
-pub fn expert_mask(
-    dataset: &Path,
-    labels: Option<&Path>,
-    ds: &Dataset,
-) -> Result<Option<Vec<bool>>> {
-    Ok(match labels_for(dataset, labels)? {
-        Some(l) => Some(l.for_dataset(ds)?.iter().map(|r| r.is_expert).collect()),
-        None => None,
+/// The flag that helps with an error of the library, which speaks in its own words: the
+/// command line adds how to say it here.
+pub fn hint(error: &anyhow::Error) -> Option<&'static str> {
+    use sift::SiftError;
+    let e = error.chain().find_map(|e| e.downcast_ref::<SiftError>())?;
+    Some(match e {
+        SiftError::Exists { .. } => "pass --force to replace it",
+        SiftError::OutOfMemory { .. } => "load a part with --episodes START..END",
+        SiftError::Layout { .. } => "name it with --layout v1|rrc22",
+        SiftError::FilterSetting { setting, .. } => match *setting {
+            "statistic" | "threshold" => "pass --theta X or --adaptive",
+            "seed_rule" => "try another --seed-top",
+            "max_growth" => "--max-growth takes a factor of at least 1",
+            "negatives" => "choose --negatives or --real-negatives",
+            _ => return None,
+        },
+        _ => return None,
     })
-}
-
-/// Where a command writes, shared by every subcommand that writes one target.
-#[derive(Debug, Args)]
-pub struct OutputArgs {
-    /// The target: a `.zarr` directory (v1: Zarr v2 in LMDB) or, for `filter`, the result JSON.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Replace the target if it exists (atomically).
-    #[arg(long)]
-    pub force: bool,
-}
-
-/// `--force` as a write policy.
-pub fn overwrite(force: bool) -> formats::Overwrite {
-    if force {
-        formats::Overwrite::Replace
-    } else {
-        formats::Overwrite::Refuse
-    }
-}
-
-/// Writes a row source in the v1 format with a progress bar on stderr.
-pub fn write_v1_with_bar(
-    source: &dyn sift::dataset::RowSource,
-    out: &Path,
-    options: &formats::WriteOptions,
-    force: bool,
-    message: &'static str,
-) -> Result<()> {
-    let bar = bench::progress_bar(message);
-    formats::write_v1(source, out, options, overwrite(force), &|done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-        Ok(())
-    })?;
-    bar.finish_and_clear();
-    Ok(())
-}
-
-/// Writes the labels of `episodes` (file indices, with their lengths) beside `out`.
-pub fn write_labels_beside(
-    labels: &sift::dataset::labels::Labels,
-    out: &Path,
-    episodes: &[usize],
-    lens: &[usize],
-    force: bool,
-) -> Result<()> {
-    let sidecar = formats::labels_sidecar(out);
-    formats::write_text(
-        &sidecar,
-        &labels.to_csv_subset(episodes, lens),
-        overwrite(force),
-    )?;
-    eprintln!("wrote {}", sidecar.display());
-    Ok(())
-}
-
-/// The built-in sample shipped in `assets/`.
-pub fn sample_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/sample.zarr")
 }
 
 /// Runs a parsed command line.
@@ -280,7 +125,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         .context("opening the app on the built-in sample"),
         #[cfg(not(feature = "app"))]
         None => {
-            let sample = sample_path();
+            let sample = common::sample_path();
             if !sample.exists() {
                 bail!("the built-in sample {} is missing", sample.display());
             }

@@ -26,7 +26,7 @@ pub struct RerunArgs {
     result: Option<PathBuf>,
     /// Use this observation layout instead of detecting it.
     #[arg(long, value_enum)]
-    layout: Option<super::LayoutArg>,
+    layout: Option<super::common::LayoutArg>,
     /// Write an `.rrd` file (atomically).
     #[arg(long)]
     save: Option<PathBuf>,
@@ -43,7 +43,7 @@ pub fn run(args: &RerunArgs) -> Result<ExitCode> {
     let ds = formats::read(
         &args.dataset,
         &ReadOptions {
-            layout: args.layout.map(super::LayoutArg::kind),
+            layout: args.layout.map(super::common::LayoutArg::kind),
             ..ReadOptions::default()
         },
     )?;
@@ -64,7 +64,7 @@ pub fn run(args: &RerunArgs) -> Result<ExitCode> {
         None => None,
     };
     let sink = match &args.save {
-        Some(path) => RerunSink::Save(path.clone(), super::overwrite(args.force)),
+        Some(path) => RerunSink::Save(path.clone(), super::common::overwrite(args.force)),
         None => RerunSink::Spawn,
     };
     let request = RerunRequest {

@@ -5,14 +5,14 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
-use anyhow::{Result, bail};
+use anyhow::{Context as _, Result};
 use clap::{Args, ValueEnum};
 
-use sift::bc::{self, BcConfig, BcProgress, PhaseConfig, PhaseLength};
-use sift::dataset::stats::episode_stats;
+use sift::bc::{self, BcConfig, BcProgress, PhaseConfig, PhaseLength, Provenance, TrainingRecord};
 use sift::formats::{self, Overwrite};
+use sift::workspace::{OpenRequest, ResultChoice, TrainingSelection, Workspace};
 
-use super::DatasetArgs;
+use super::common::DatasetArgs;
 
 /// Which episodes to clone when no result is given.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -56,8 +56,8 @@ pub struct TrainBcArgs {
     seed: u64,
     /// Arithmetic of the network's matrix products: bf16 operands with f32 sums on Intel AMX
     /// (f32 where the CPU has none), or f32 throughout.
-    #[arg(long, value_enum, default_value_t = crate::cli::bench::PrecisionArg::Bf16)]
-    precision: crate::cli::bench::PrecisionArg,
+    #[arg(long, value_enum, default_value_t = super::common::PrecisionArg::Bf16)]
+    precision: super::common::PrecisionArg,
     /// Optimiser steps of the first phase (augmented, or the only raw phase) [paper: 500000].
     #[arg(long, conflicts_with = "epochs")]
     steps: Option<usize>,
@@ -100,37 +100,34 @@ fn checkpoint_path(out: &Path) -> PathBuf {
 
 /// Runs `sift train-bc`.
 pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
-    super::refuse_existing(&args.out, args.force)?;
-    let ds = args.data.load()?;
-    let expert = super::expert_mask(&args.data.dataset, args.labels.as_deref(), &ds)?;
-    let returns: Vec<f64> = episode_stats(&ds).iter().map(|s| s.return_).collect();
-    let (mode, episodes): (String, Vec<usize>) = match (&args.result, args.select) {
-        (Some(r), _) => {
-            let loaded = formats::result::read_result(r, &ds)?;
-            for w in &loaded.warnings {
-                eprintln!("warning: {w}");
-            }
-            (
-                format!("result {}", r.display()),
-                (0..ds.n_episodes())
-                    .filter(|&i| loaded.selected[i])
-                    .collect(),
-            )
-        }
-        (None, SelectArg::All) => ("all".into(), (0..ds.n_episodes()).collect()),
-        (None, SelectArg::Top10) => ("top10".into(), sift::filter::top_fraction(&returns, 0.1)),
-        (None, SelectArg::Top50) => ("top50".into(), sift::filter::top_fraction(&returns, 0.5)),
-        (None, SelectArg::Expert) => match &expert {
-            Some(e) => (
-                "expert (labels)".into(),
-                (0..ds.n_episodes()).filter(|&i| e[i]).collect(),
-            ),
-            None => bail!("--select expert needs labels (--labels or a sidecar)"),
-        },
+    super::common::refuse_existing(&args.out, args.force)?;
+    let request = OpenRequest {
+        dataset: args.data.dataset.clone(),
+        read: args.data.read_options(),
+        labels: args.labels.clone(),
+        result: args
+            .result
+            .clone()
+            .map_or(ResultChoice::Without, ResultChoice::File),
     };
-    if episodes.is_empty() {
-        bail!("the selection ({mode}) has no episodes");
+    let ws = Workspace::open(&request, &|_| {})?;
+    for w in &ws.warnings {
+        eprintln!("warning: {w}");
     }
+    let ds = &*ws.ds;
+    let selection = match (&args.result, args.select) {
+        (Some(_), _) => TrainingSelection::Result,
+        (None, SelectArg::All) => TrainingSelection::All,
+        (None, SelectArg::Top10) => TrainingSelection::TopFraction(0.1),
+        (None, SelectArg::Top50) => TrainingSelection::TopFraction(0.5),
+        (None, SelectArg::Expert) => TrainingSelection::Expert,
+    };
+    let (mode, episodes) = ws
+        .training_episodes(&selection)
+        .with_context(|| match selection {
+            TrainingSelection::Expert => "--select expert needs --labels or a sidecar",
+            _ => "choosing the episodes to train on",
+        })?;
     let length = |steps: Option<usize>, default: usize| match args.epochs {
         Some(e) => PhaseLength::Epochs(e),
         None => PhaseLength::Steps(steps.unwrap_or(default)),
@@ -154,21 +151,12 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
         precision: args.precision.into(),
         ..BcConfig::default()
     };
-    let first = ds.origin().first_episode;
-    let file_indices = |v: &[usize]| v.iter().map(|e| e + first).collect::<Vec<_>>();
-    let n_transitions: usize = episodes.iter().map(|&e| ds.episodes()[e].len).sum();
-    let n_expert = expert
+    let provenance = Provenance::new(ds, &mode, &episodes, &config);
+    let n_transitions = provenance.n_transitions;
+    let n_expert = ws
+        .expert
         .as_ref()
         .map(|x| episodes.iter().filter(|&&e| x[e]).count());
-    let provenance = serde_json::json!({
-        "sift_version": env!("CARGO_PKG_VERSION"),
-        "dataset": ds.origin().path.display().to_string(),
-        "selection": mode,
-        "episodes": file_indices(&episodes),
-        "n_transitions": n_transitions,
-        "augment": args.augment,
-        "seed": args.seed,
-    });
     eprintln!(
         "training BC on {} episodes ({} transitions{}) of {}, selection {mode}{}",
         episodes.len(),
@@ -185,14 +173,14 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
     );
     let checkpoint = checkpoint_path(&args.out);
     let started = std::time::Instant::now();
-    let bar = super::bench::progress_bar("bc");
+    let bar = super::common::progress_bar("bc");
     let cancel = AtomicBool::new(false);
     let mut checkpoint_error = None;
     let outcome = bc::train(
-        &ds,
+        ds,
         &episodes,
         &config,
-        provenance,
+        serde_json::to_value(&provenance)?,
         &cancel,
         &mut |p| match p {
             BcProgress::Phase {
@@ -200,7 +188,7 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
                 steps,
                 samples,
             } => {
-                super::bench::bar_line(
+                super::common::bar_line(
                     &bar,
                     format!(
                         "phase {}: {steps} steps over {samples} samples",
@@ -216,7 +204,7 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
                     bar.set_message(format!("loss {loss:.5}"));
                 }
             }
-            BcProgress::Curve(point) => super::bench::bar_line(
+            BcProgress::Curve(point) => super::common::bar_line(
                 &bar,
                 format!(
                     "  {} step {:>7}: train {:.5}{}",
@@ -253,21 +241,13 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
     if let Some(e) = checkpoint_error {
         eprintln!("warning: a checkpoint could not be written: {e}");
     }
-    let training = serde_json::json!({
-        "config": config,
-        "split": {
-            "train": file_indices(&outcome.split.train),
-            "val": file_indices(&outcome.split.val),
-        },
-        "constant_dims": outcome.constant_dims,
-        "curve": outcome.curve,
-    });
+    let training = TrainingRecord::new(ds, &config, &outcome);
     formats::policy::write_policy(
         &args.out,
         &outcome.policy,
         outcome.pretrained.as_ref(),
         Some(&training),
-        super::overwrite(args.force),
+        super::common::overwrite(args.force),
     )?;
     if checkpoint.exists() {
         std::fs::remove_dir_all(&checkpoint).ok();

@@ -8,7 +8,7 @@ use clap::Args;
 
 use sift::dataset::checks::{Severity, run_checks};
 
-use super::DatasetArgs;
+use super::common::DatasetArgs;
 
 /// Arguments of `sift validate`.
 #[derive(Debug, Args)]
@@ -27,7 +27,7 @@ pub struct ValidateArgs {
 pub fn run(args: &ValidateArgs) -> Result<ExitCode> {
     // Checks see the data as stored: the clip would hide out-of-range corruption.
     let ds = args.data.load_clipped(false)?;
-    if let Some(labels) = super::labels_for(&args.data.dataset, args.labels.as_deref())? {
+    if let Some(labels) = super::common::labels_for(&args.data.dataset, args.labels.as_deref())? {
         labels.for_dataset(&ds)?;
     }
     let report = run_checks(&ds);

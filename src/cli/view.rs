@@ -21,7 +21,7 @@ pub struct ViewArgs {
     pub labels: Option<PathBuf>,
     /// Use this observation layout instead of detecting it.
     #[arg(long, value_enum)]
-    pub layout: Option<super::LayoutArg>,
+    pub layout: Option<super::common::LayoutArg>,
     /// Render once loaded, save a PNG here and exit (works under Xvfb).
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
@@ -50,14 +50,17 @@ fn parse_size(s: &str) -> Result<[f32; 2], String> {
 
 /// Runs `sift view`.
 pub fn run(args: &ViewArgs) -> Result<ExitCode> {
-    let dataset = args.dataset.clone().unwrap_or_else(super::sample_path);
+    let dataset = args
+        .dataset
+        .clone()
+        .unwrap_or_else(super::common::sample_path);
     // File indices on the command line; the app counts from the loaded range (the whole file).
     let options = ViewOptions {
         open: Some(LoadRequest {
             dataset,
             result: args.result.clone(),
             labels: args.labels.clone(),
-            layout: args.layout.map(super::LayoutArg::kind),
+            layout: args.layout.map(super::common::LayoutArg::kind),
         }),
         screenshot: args.screenshot.clone(),
         size: args.size,

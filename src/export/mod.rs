@@ -105,6 +105,10 @@ pub fn export(
             what: "no episodes selected".into(),
         });
     }
+    if request.labels.is_some() {
+        // The labels go beside the target: refuse before the target is written, not after.
+        formats::refuse_existing(&formats::labels_sidecar(target), request.overwrite)?;
+    }
     let subset = Tiled::new(ds, request.episodes.clone());
     let augmented;
     let source: &dyn RowSource = if request.augment {

@@ -12,6 +12,7 @@ pub mod atomic;
 pub mod hdf5;
 pub mod lmdb;
 pub mod mcap;
+pub mod mcap_schema;
 pub mod policy;
 pub mod result;
 pub mod zarr;
@@ -62,7 +63,7 @@ impl Format {
 }
 
 /// How to read a dataset.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReadOptions {
     /// Clip observations to the observation-space bounds, as the official loader does (default).
     pub clip: bool,
@@ -429,7 +430,7 @@ pub fn read_with(
                     path: path.to_path_buf(),
                     message: format!(
                         "cannot tell v1 from rrc22: the achieved goal matches the object in \
-                         {:.0}% / {:.0}% of rows; pass --layout v1|rrc22",
+                         {:.0}% / {:.0}% of rows; the layout must be named",
                         best * 100.0,
                         other * 100.0
                     ),
@@ -666,6 +667,23 @@ where
 /// `<dir>/<stem>.zarr` (or `.hdf5`, `.rrc22.hdf5`, `.npz`).
 pub fn labels_sidecar(dataset: &Path) -> PathBuf {
     sidecar(dataset, "labels.csv")
+}
+
+/// Refuses an existing `path` unless `overwrite` replaces it: the check a command makes before
+/// minutes of work (or before its first file of several), not after.
+pub fn refuse_existing(path: &Path, overwrite: Overwrite) -> Result<()> {
+    if overwrite == Overwrite::Refuse && std::fs::symlink_metadata(path).is_ok() {
+        return Err(SiftError::Exists {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
+/// [`labels_sidecar`] when that file exists.
+pub fn existing_labels_sidecar(dataset: &Path) -> Option<PathBuf> {
+    let path = labels_sidecar(dataset);
+    path.is_file().then_some(path)
 }
 
 /// `<dir>/<stem>.<suffix>` beside a dataset `<dir>/<stem>.zarr` (or `.hdf5`, `.npz`, ...).

@@ -50,7 +50,7 @@ pub fn write_policy(
     dir: &Path,
     policy: &Policy,
     pretrained: Option<&Policy>,
-    training: Option<&serde_json::Value>,
+    training: Option<&crate::bc::TrainingRecord>,
     overwrite: Overwrite,
 ) -> Result<()> {
     atomic::write_dir(dir, overwrite, |tmp| {
@@ -106,4 +106,51 @@ pub fn read_policy(dir: &Path) -> Result<Policy> {
         path: meta_path,
         message: e.to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bc::tests::{run, small_config, teacher_dataset};
+    use crate::dataset::ACTION_DIM;
+
+    #[test]
+    fn the_written_policy_directory_reads_back_to_the_same_actions() {
+        let ds = teacher_dataset(5, 60, 8);
+        let mut out = run(&ds, &small_config(30, true));
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("p");
+        write_policy(
+            &target,
+            &out.policy,
+            out.pretrained.as_ref(),
+            Some(&crate::bc::TrainingRecord::new(
+                &ds,
+                &small_config(30, true),
+                &out,
+            )),
+            crate::formats::Overwrite::Refuse,
+        )
+        .unwrap();
+        let mut back = read_policy(&target).unwrap();
+        assert_eq!(back.meta(), out.policy.meta());
+        let obs = &ds.observations()[..11 * ds.obs_dim()];
+        let mut a = vec![0.0f32; 11 * ACTION_DIM];
+        let mut b = a.clone();
+        out.policy.act(obs, &mut a).unwrap();
+        back.act(obs, &mut b).unwrap();
+        assert_eq!(a, b);
+        let pre = read_policy(&target.join("pretrained")).unwrap();
+        assert_eq!(pre.meta().obs_mean, out.policy.meta().obs_mean);
+        // A policy.json that does not fit its weights is refused, naming the file.
+        let mut meta: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(target.join("policy.json")).unwrap()).unwrap();
+        meta["obs_std"][3] = serde_json::json!(0.0);
+        std::fs::write(target.join("policy.json"), meta.to_string()).unwrap();
+        let err = read_policy(&target).unwrap_err().to_string();
+        assert!(
+            err.contains("policy.json") && err.contains("obs_std[3]"),
+            "{err}"
+        );
+    }
 }

@@ -70,6 +70,12 @@ pub fn result_sidecar(dataset: &Path) -> PathBuf {
     super::sidecar(dataset, "result.json")
 }
 
+/// [`result_sidecar`] when that file exists.
+pub fn existing_result_sidecar(dataset: &Path) -> Option<PathBuf> {
+    let path = result_sidecar(dataset);
+    path.is_file().then_some(path)
+}
+
 /// The sidecar of per-step probabilities beside a result file: `R.json` -> `R.steps.safetensors`.
 pub fn steps_sidecar(result: &Path) -> PathBuf {
     let name = result

@@ -1,0 +1,442 @@
+//! The layer both front ends stand on: a dataset opened with everything an analyst looks at
+//! beside it, the filter recipes, and the selection as files store it.
+//!
+//! - [`Workspace`]: the arrays, per-episode statistics, the ground-truth labels (an explicit file
+//!   or the `<stem>.labels.csv` sidecar), a filter result or a hand-written selection with its
+//!   per-step p(expert), and the per-episode score columns the threshold applies to.
+//! - [`recipe`]: a named recipe plus the user's overrides -> [`crate::filter::FilterConfig`],
+//!   the only place a recipe is defined.
+//! - [`TrainingSelection`]: which episodes behavioural cloning trains on.
+//!
+//! The command line and the app map their inputs (flags, forms) onto these types and show what
+//! comes back; neither builds a domain object of its own. Nothing here prints; file access goes
+//! through [`crate::formats`].
+
+pub mod recipe;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::dataset::labels::Labels;
+use crate::dataset::stats::episode_stats;
+use crate::dataset::{Dataset, LayoutKind, Task};
+use crate::error::{Result, SiftError};
+use crate::filter::{EpisodeScore, FilterResult, SelectionEntry, Statistic};
+use crate::formats::result::{
+    LoadedResult, SelectionFile, read_result, write_result, write_selection,
+};
+use crate::formats::{self, Overwrite, ReadOptions};
+use crate::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis};
+
+pub use recipe::{FilterOptions, NegativeKinds, Recipe, SeedChoice, ThresholdChoice};
+
+/// Which result file opens with a dataset.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum ResultChoice {
+    /// The `<stem>.result.json` beside the dataset, when there is one.
+    #[default]
+    Sidecar,
+    /// This file.
+    File(PathBuf),
+    /// None.
+    Without,
+}
+
+/// What to open.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct OpenRequest {
+    /// The dataset.
+    pub dataset: PathBuf,
+    /// How to read it.
+    pub read: ReadOptions,
+    /// Labels (default: the `<stem>.labels.csv` sidecar, when there is one).
+    pub labels: Option<PathBuf>,
+    /// The result or selection file.
+    pub result: ResultChoice,
+}
+
+/// The labels file to use: `explicit`, else the sidecar beside `dataset` when it exists.
+pub fn labels_path(dataset: &Path, explicit: Option<&Path>) -> Option<PathBuf> {
+    match explicit {
+        Some(p) => Some(p.to_path_buf()),
+        None => formats::existing_labels_sidecar(dataset),
+    }
+}
+
+/// Reads the labels of `dataset` (see [`labels_path`]), checked against `ds` episode for episode.
+pub fn labels_for(dataset: &Path, explicit: Option<&Path>, ds: &Dataset) -> Result<Option<Labels>> {
+    match labels_path(dataset, explicit) {
+        Some(p) => {
+            let labels = formats::read_labels(&p)?;
+            labels.for_dataset(ds)?;
+            Ok(Some(labels))
+        }
+        None => Ok(None),
+    }
+}
+
+/// A loaded dataset with everything derived from it once.
+pub struct Workspace {
+    /// Where it came from.
+    pub path: PathBuf,
+    /// The layout the user forced, if any.
+    pub layout_override: Option<LayoutKind>,
+    /// The arrays.
+    pub ds: Arc<Dataset>,
+    /// Return per episode.
+    pub returns: Vec<f64>,
+    /// Transitions per episode.
+    pub lens: Vec<usize>,
+    /// Success at the last step.
+    pub success: Vec<bool>,
+    /// Ground truth, when labels are known.
+    pub expert: Option<Vec<bool>>,
+    /// The policy that made each episode (from the labels).
+    pub policy: Option<Vec<String>>,
+    /// The labels themselves (exports carry them along).
+    pub labels: Option<Labels>,
+    /// Where the labels came from.
+    pub labels_path: Option<PathBuf>,
+    /// The score theta_conf applies to, per episode, when a result is loaded or a filter ran:
+    /// a copy of the column of [`Workspace::statistic`].
+    pub confidence: Option<Vec<f64>>,
+    /// Which statistic of p(expert) `confidence` is (the result's, until the analyst picks
+    /// another).
+    pub statistic: Statistic,
+    /// Mean p(expert) per episode (filter results only).
+    pub confidence_mean: Option<Vec<f64>>,
+    /// Minimum p(expert) per episode.
+    pub confidence_min: Option<Vec<f64>>,
+    /// 10th percentile.
+    pub confidence_p10: Option<Vec<f64>>,
+    /// How well the confidence ranks the labelled experts (when both exist), with the best
+    /// threshold in hindsight. Follows `confidence` (see [`Workspace::refresh_ranking`]).
+    pub ranking: Option<RankingQuality>,
+    /// Per-step p(expert) of every transition.
+    pub step_probabilities: Option<Arc<Vec<f32>>>,
+    /// The filter result the confidences came from (kept for saving).
+    pub filter: Option<FilterResult>,
+    /// Where the result came from.
+    pub result_path: Option<PathBuf>,
+    /// The selection the result file stores, per dataset episode (any result or selection).
+    pub file_selection: Option<Vec<bool>>,
+    /// The analyst's overrides the result file stores, by dataset episode.
+    pub file_overrides: Overrides,
+    /// What the load noticed (shown to the user).
+    pub warnings: Vec<String>,
+    /// The stored selection of a result without confidences (a minimal selection file).
+    pub stored_selection: Option<Vec<bool>>,
+}
+
+impl Workspace {
+    /// Opens a dataset, its labels and its result (blocking: front ends run it off their UI
+    /// thread). `stage` hears what it is doing.
+    pub fn open(request: &OpenRequest, stage: &dyn Fn(&str)) -> Result<Self> {
+        stage("reading the dataset");
+        let ds = formats::read(&request.dataset, &request.read)?;
+        Self::with_dataset(request, ds, stage)
+    }
+
+    /// [`Workspace::open`] on a dataset already read (`request.read` is only recorded).
+    pub fn with_dataset(request: &OpenRequest, ds: Dataset, stage: &dyn Fn(&str)) -> Result<Self> {
+        stage("computing episode statistics");
+        let stats = episode_stats(&ds);
+        let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
+        let lens: Vec<usize> = ds.episodes().iter().map(|e| e.len).collect();
+        let success: Vec<bool> = stats.iter().map(|s| s.success).collect();
+        stage("reading labels");
+        let labels_path = labels_path(&request.dataset, request.labels.as_deref());
+        let labels = match &labels_path {
+            Some(p) => Some(formats::read_labels(p)?),
+            None => None,
+        };
+        let (expert, policy) = match &labels {
+            Some(l) => {
+                let rows = l.for_dataset(&ds)?;
+                (
+                    Some(rows.iter().map(|r| r.is_expert).collect()),
+                    Some(rows.iter().map(|r| r.policy.clone()).collect()),
+                )
+            }
+            None => (None, None),
+        };
+        let mut ws = Workspace {
+            path: request.dataset.clone(),
+            layout_override: request.read.layout,
+            ds: Arc::new(ds),
+            returns,
+            lens,
+            success,
+            expert,
+            policy,
+            labels,
+            labels_path,
+            confidence: None,
+            statistic: Statistic::Mean,
+            confidence_mean: None,
+            confidence_min: None,
+            confidence_p10: None,
+            ranking: None,
+            step_probabilities: None,
+            filter: None,
+            result_path: None,
+            file_selection: None,
+            file_overrides: Overrides::new(),
+            warnings: Vec::new(),
+            stored_selection: None,
+        };
+        let result_path = match &request.result {
+            ResultChoice::Sidecar => formats::result::existing_result_sidecar(&request.dataset),
+            ResultChoice::File(p) => Some(p.clone()),
+            ResultChoice::Without => None,
+        };
+        if let Some(p) = result_path {
+            stage("reading the filter result");
+            let loaded = read_result(&p, &ws.ds)?;
+            ws.set_result(loaded);
+        }
+        Ok(ws)
+    }
+
+    /// Reads a result or selection file for this dataset and takes it; returns the threshold it
+    /// stores.
+    pub fn open_result(&mut self, path: &Path) -> Result<Option<f64>> {
+        let loaded = read_result(path, &self.ds)?;
+        let theta = loaded.theta_conf;
+        self.set_result(loaded);
+        Ok(theta)
+    }
+
+    /// Takes the confidences of a result file.
+    pub fn set_result(&mut self, loaded: LoadedResult) {
+        self.warnings.extend(loaded.warnings.iter().cloned());
+        self.file_selection = Some(loaded.selected.clone());
+        self.file_overrides = loaded.overrides.clone();
+        match loaded.filter {
+            Some(f) => self.set_filter(f, loaded.step_probabilities),
+            None => {
+                // A minimal selection: no scores, only what it selects.
+                self.confidence = None;
+                self.confidence_mean = None;
+                self.confidence_min = None;
+                self.confidence_p10 = None;
+                self.step_probabilities = None;
+                self.filter = None;
+                self.stored_selection = Some(loaded.selected);
+            }
+        }
+        self.refresh_ranking();
+        self.result_path = Some(loaded.path);
+    }
+
+    /// Takes a filter result (from a file or a run): the per-episode columns are derived from
+    /// its episode scores, in one place.
+    pub fn set_filter(&mut self, result: FilterResult, step_probabilities: Option<Vec<f32>>) {
+        self.statistic = result.statistic;
+        self.set_scores(&result.episodes);
+        self.step_probabilities = step_probabilities.map(Arc::new);
+        self.stored_selection = None;
+        self.filter = Some(result);
+    }
+
+    /// Takes the episode scores (a result, or a finished filter turn) and what follows.
+    pub fn set_scores(&mut self, episodes: &[EpisodeScore]) {
+        let first = self.ds.origin().first_episode;
+        let column = |get: fn(&EpisodeScore) -> f64| {
+            let mut v = vec![f64::NAN; self.ds.n_episodes()];
+            for e in episodes {
+                if let Some(i) = e.index.checked_sub(first).filter(|&i| i < v.len()) {
+                    v[i] = get(e);
+                }
+            }
+            v
+        };
+        self.confidence_mean = Some(column(|e| e.confidence));
+        self.confidence_min = Some(column(|e| e.min));
+        self.confidence_p10 = Some(column(|e| e.p10));
+        self.set_statistic(self.statistic);
+    }
+
+    /// Makes `statistic` the score theta_conf applies to (when the result has scores).
+    pub fn set_statistic(&mut self, statistic: Statistic) {
+        self.statistic = statistic;
+        let column = match statistic {
+            Statistic::Mean => &self.confidence_mean,
+            Statistic::Min => &self.confidence_min,
+            Statistic::P10 => &self.confidence_p10,
+        };
+        if column.is_some() {
+            self.confidence = column.clone();
+        }
+        self.refresh_ranking();
+    }
+
+    /// Recomputes [`Workspace::ranking`] after the confidence changed (once, not per frame).
+    pub fn refresh_ranking(&mut self) {
+        self.ranking = match (&self.confidence, &self.expert) {
+            (Some(c), Some(e)) => RankingQuality::of(c, e),
+            _ => None,
+        };
+    }
+
+    /// The columns the selection is computed from.
+    pub fn columns(&self) -> EpisodeColumns<'_> {
+        EpisodeColumns {
+            returns: &self.returns,
+            lens: &self.lens,
+            confidence: self.confidence.as_deref(),
+            axis: ScoreAxis::of(self.statistic),
+            expert: self.expert.as_deref(),
+        }
+    }
+
+    /// The dataset's task.
+    pub fn task(&self) -> Task {
+        self.ds.layout().task
+    }
+
+    /// The file index of dataset episode `e`.
+    pub fn file_index(&self, e: usize) -> usize {
+        self.ds.origin().first_episode + e
+    }
+
+    /// Per-step p(expert) of one episode.
+    pub fn episode_probabilities(&self, e: usize) -> Option<&[f32]> {
+        let rows = self.ds.episodes().get(e)?.rows();
+        self.step_probabilities.as_ref()?.get(rows)
+    }
+
+    /// The file name, for titles.
+    pub fn name(&self) -> String {
+        display_name(&self.path)
+    }
+
+    /// The name without its `.zarr` (or other) extension, for the names of derived files.
+    pub fn stem(&self) -> String {
+        let name = self.name();
+        match name.rsplit_once('.') {
+            Some((stem, _)) if !stem.is_empty() => stem.to_string(),
+            _ => name,
+        }
+    }
+
+    /// Overrides (by dataset episode) as a file stores them (by file index).
+    pub fn override_entries(&self, overrides: &Overrides) -> Vec<SelectionEntry> {
+        overrides
+            .iter()
+            .map(|(&i, &v)| SelectionEntry {
+                index: self.file_index(i),
+                selected: v,
+            })
+            .collect()
+    }
+
+    /// Writes a selection: the whole filter result when there is one (its theta, statistic,
+    /// selection and overrides updated), else a minimal selection file. `mask` is per dataset
+    /// episode.
+    pub fn save_selection(
+        &self,
+        path: &Path,
+        theta: f64,
+        mask: &[bool],
+        overrides: &Overrides,
+        overwrite: Overwrite,
+    ) -> Result<()> {
+        let first = self.ds.origin().first_episode;
+        let selected = |i: usize| mask.get(i).copied().unwrap_or(false);
+        match &self.filter {
+            Some(f) => {
+                let mut f = f.clone();
+                f.theta_conf = theta;
+                f.statistic = self.statistic;
+                for e in &mut f.episodes {
+                    e.selected = e.index.checked_sub(first).is_some_and(selected);
+                }
+                f.overrides = self.override_entries(overrides);
+                write_result(
+                    path,
+                    &f,
+                    self.step_probabilities.as_deref().map(Vec::as_slice),
+                    overwrite,
+                )
+            }
+            None => {
+                let file = SelectionFile {
+                    version: crate::filter::run::RESULT_VERSION,
+                    theta_conf: None,
+                    episodes: (0..self.ds.n_episodes())
+                        .map(|i| SelectionEntry {
+                            index: first + i,
+                            selected: selected(i),
+                        })
+                        .collect(),
+                    overrides: Vec::new(),
+                };
+                write_selection(path, &file, overwrite)
+            }
+        }
+    }
+
+    /// The episodes behavioural cloning trains on, with a description for records.
+    pub fn training_episodes(&self, selection: &TrainingSelection) -> Result<(String, Vec<usize>)> {
+        let n = self.ds.n_episodes();
+        let (mode, episodes) = match selection {
+            TrainingSelection::Result => match &self.file_selection {
+                Some(mask) => (
+                    format!(
+                        "result {}",
+                        self.result_path
+                            .as_deref()
+                            .map(|p| p.display().to_string())
+                            .unwrap_or_default()
+                    ),
+                    crate::selection::episodes_of(mask),
+                ),
+                None => {
+                    return Err(SiftError::InvalidArgument(
+                        "training on a result needs a result file".into(),
+                    ));
+                }
+            },
+            TrainingSelection::All => ("all".into(), (0..n).collect()),
+            TrainingSelection::TopFraction(f) => (
+                format!("top{}", (f * 100.0).round()),
+                crate::filter::top_fraction(&self.returns, *f),
+            ),
+            TrainingSelection::Expert => match &self.expert {
+                Some(e) => ("expert (labels)".into(), crate::selection::episodes_of(e)),
+                None => {
+                    return Err(SiftError::InvalidArgument(
+                        "training on the expert episodes needs labels".into(),
+                    ));
+                }
+            },
+        };
+        if episodes.is_empty() {
+            return Err(SiftError::InvalidArgument(format!(
+                "the selection ({mode}) has no episodes"
+            )));
+        }
+        Ok((mode, episodes))
+    }
+}
+
+/// Which episodes behavioural cloning trains on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrainingSelection {
+    /// What the workspace's result file selects.
+    Result,
+    /// Every episode (plain BC).
+    All,
+    /// The top fraction by return (the return baselines).
+    TopFraction(f64),
+    /// The episodes the labels call expert (an oracle for comparisons).
+    Expert,
+}
+
+/// The last component of a path.
+pub fn display_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
+}

@@ -1,0 +1,314 @@
+//! Filter recipes: a named set of settings, and the user's overrides on top of it. This is the
+//! only place a recipe is defined; `sift filter` maps its flags and the app its form onto
+//! [`FilterOptions`], and both get their [`FilterConfig`] from [`FilterOptions::config`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::Task;
+use crate::error::{Result, SiftError};
+use crate::filter::config::{ADAPTIVE_CAP, REAL_NEGATIVE_WEIGHT};
+use crate::filter::{EpochSize, FilterConfig, NegativeMix, SeedRule, Statistic, Threshold};
+use crate::nn::Precision;
+
+/// A named set of filter settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Recipe {
+    /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
+    /// only ([`FilterConfig::for_task`]).
+    #[default]
+    Paper,
+    /// Sift's, the best measured on the push sets (docs/RESULTS.md): an episode is selected when
+    /// the minimum over its steps of p(expert) reaches 0.01, the classifier also trains against
+    /// real transitions of the least confident episodes, and the positives grow at most x2 a
+    /// turn. On very small data (60 episodes or fewer) it stops at its seed.
+    Sift,
+}
+
+impl Recipe {
+    /// Every recipe, in the order menus list them.
+    pub const ALL: [Recipe; 2] = [Recipe::Paper, Recipe::Sift];
+
+    /// The name on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Recipe::Paper => "paper",
+            Recipe::Sift => "sift",
+        }
+    }
+
+    /// The recipe's settings for a task.
+    pub fn config(self, task: Task) -> FilterConfig {
+        let mut config = FilterConfig::for_task(task);
+        match self {
+            Recipe::Paper => {}
+            Recipe::Sift => {
+                config.statistic = Statistic::Min;
+                config.threshold = Threshold::Fixed { theta: 0.01 };
+                config.negatives.low_confidence_transition = REAL_NEGATIVE_WEIGHT;
+                config.max_growth = Some(2.0);
+            }
+        }
+        config
+    }
+}
+
+/// How the first positives are chosen, when the user says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SeedChoice {
+    /// The top fraction of episodes by return.
+    TopFraction(f64),
+    /// The winners' reward rule for the task.
+    RewardRule,
+}
+
+/// Which synthetic negatives, when the user says (the real negatives are a separate choice).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NegativeKinds {
+    /// A positive state with a far random action or a far action of a not-positive episode.
+    Winners,
+    /// The paper's three kinds, random states included.
+    Paper,
+}
+
+/// How the threshold is chosen, when the user says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ThresholdChoice {
+    /// A fixed theta_conf on the statistic.
+    Fixed(f64),
+    /// The valley of the confidence histogram each turn, capped at [`ADAPTIVE_CAP`].
+    Adaptive,
+}
+
+/// A recipe and what the user changed of it; `None` keeps the recipe's setting.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FilterOptions {
+    /// The named starting point.
+    pub recipe: Recipe,
+    /// Random seed.
+    pub seed: Option<u64>,
+    /// First positives.
+    pub seed_rule: Option<SeedChoice>,
+    /// Synthetic negatives.
+    pub negatives: Option<NegativeKinds>,
+    /// Real transitions of the least confident episodes as negatives too.
+    pub real_negatives: Option<bool>,
+    /// Epochs per turn.
+    pub epochs: Option<usize>,
+    /// What one epoch holds.
+    pub epoch_size: Option<EpochSize>,
+    /// Maximum number of turns.
+    pub max_turns: Option<usize>,
+    /// The growth cap of the positives (`Some(None)`: no cap).
+    pub max_growth: Option<Option<f64>>,
+    /// The per-episode statistic the threshold applies to.
+    pub statistic: Option<Statistic>,
+    /// The threshold rule.
+    pub threshold: Option<ThresholdChoice>,
+    /// Classifiers per turn.
+    pub ensemble: Option<usize>,
+    /// Arithmetic of the matrix products.
+    pub precision: Option<Precision>,
+}
+
+fn setting(setting: &'static str, message: String) -> SiftError {
+    SiftError::FilterSetting { setting, message }
+}
+
+impl FilterOptions {
+    /// The recipe's settings for `task` with every override applied, checked.
+    pub fn config(&self, task: Task) -> Result<FilterConfig> {
+        let mut config = self.recipe.config(task);
+        let recipe_statistic = config.statistic;
+        if let Some(seed) = self.seed {
+            config.seed = seed;
+        }
+        match self.seed_rule {
+            Some(SeedChoice::TopFraction(fraction)) => {
+                if !(fraction > 0.0 && fraction <= 1.0) {
+                    return Err(setting(
+                        "seed_rule",
+                        format!("top fraction {fraction}: a fraction in (0, 1]"),
+                    ));
+                }
+                config.seed_rule = SeedRule::TopFraction { fraction };
+            }
+            Some(SeedChoice::RewardRule) => config.seed_rule = SeedRule::reward_rule(task),
+            None => {}
+        }
+        if let Some(kinds) = self.negatives {
+            // The real negatives are their own choice: keep the recipe's weight of them.
+            let real = config.negatives.low_confidence_transition;
+            config.negatives = match kinds {
+                NegativeKinds::Winners => NegativeMix::winners(),
+                NegativeKinds::Paper => NegativeMix::paper(),
+            };
+            config.negatives.low_confidence_transition = real;
+        }
+        if let Some(real) = self.real_negatives {
+            config.negatives.low_confidence_transition =
+                if real { REAL_NEGATIVE_WEIGHT } else { 0.0 };
+        }
+        if let Some(statistic) = self.statistic {
+            config.statistic = statistic;
+        }
+        match self.threshold {
+            Some(ThresholdChoice::Fixed(theta)) => {
+                if !theta.is_finite() {
+                    return Err(setting(
+                        "threshold",
+                        format!("theta_conf {theta} is not a number"),
+                    ));
+                }
+                config.threshold = Threshold::Fixed { theta };
+            }
+            Some(ThresholdChoice::Adaptive) => {
+                config.threshold = Threshold::Adaptive { cap: ADAPTIVE_CAP };
+            }
+            None if config.statistic != recipe_statistic => {
+                return Err(setting(
+                    "statistic",
+                    format!(
+                        "selecting by the {} needs its own threshold: the recipe's theta_conf \
+                         is a threshold on the {}, and the two live on different scales",
+                        config.statistic.label(),
+                        recipe_statistic.label()
+                    ),
+                ));
+            }
+            None => {}
+        }
+        if let Some(epochs) = self.epochs {
+            config.epochs = epochs;
+        }
+        if let Some(size) = self.epoch_size {
+            config.epoch_size = size;
+        }
+        if let Some(turns) = self.max_turns {
+            config.max_turns = turns;
+        }
+        if let Some(growth) = self.max_growth {
+            if let Some(g) = growth
+                && (g.is_nan() || g < 1.0)
+            {
+                return Err(setting(
+                    "max_growth",
+                    format!("{g}: a factor of at least 1"),
+                ));
+            }
+            config.max_growth = growth;
+        }
+        if let Some(n) = self.ensemble {
+            config.ensemble = n;
+        }
+        if let Some(p) = self.precision {
+            config.precision = p;
+        }
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_overrides_give_the_recipe() {
+        for recipe in Recipe::ALL {
+            for task in [Task::Push, Task::Lift] {
+                let options = FilterOptions {
+                    recipe,
+                    ..FilterOptions::default()
+                };
+                assert_eq!(options.config(task).unwrap(), recipe.config(task));
+            }
+        }
+        assert_eq!(
+            Recipe::Paper.config(Task::Lift),
+            FilterConfig::for_task(Task::Lift)
+        );
+    }
+
+    #[test]
+    fn the_negative_kinds_keep_the_recipes_real_negatives() {
+        let options = FilterOptions {
+            recipe: Recipe::Sift,
+            negatives: Some(NegativeKinds::Paper),
+            ..FilterOptions::default()
+        };
+        let config = options.config(Task::Push).unwrap();
+        assert_eq!(config.negatives.random_state_random_action, 1.0);
+        assert_eq!(
+            config.negatives.low_confidence_transition,
+            REAL_NEGATIVE_WEIGHT
+        );
+        let off = FilterOptions {
+            real_negatives: Some(false),
+            ..options
+        };
+        assert_eq!(
+            off.config(Task::Push)
+                .unwrap()
+                .negatives
+                .low_confidence_transition,
+            0.0
+        );
+    }
+
+    #[test]
+    fn another_statistic_needs_its_own_threshold() {
+        let options = FilterOptions {
+            statistic: Some(Statistic::Min),
+            ..FilterOptions::default()
+        };
+        let err = options.config(Task::Push).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                SiftError::FilterSetting {
+                    setting: "statistic",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(
+            !err.to_string().contains("--"),
+            "no flags in the library's words: {err}"
+        );
+        let with_theta = FilterOptions {
+            threshold: Some(ThresholdChoice::Fixed(0.01)),
+            ..options
+        };
+        assert_eq!(
+            with_theta.config(Task::Push).unwrap().statistic,
+            Statistic::Min
+        );
+    }
+
+    #[test]
+    fn bad_values_name_their_setting() {
+        let growth = FilterOptions {
+            max_growth: Some(Some(0.5)),
+            ..FilterOptions::default()
+        };
+        assert!(matches!(
+            growth.config(Task::Push),
+            Err(SiftError::FilterSetting {
+                setting: "max_growth",
+                ..
+            })
+        ));
+        let seed = FilterOptions {
+            seed_rule: Some(SeedChoice::TopFraction(0.0)),
+            ..FilterOptions::default()
+        };
+        assert!(matches!(
+            seed.config(Task::Push),
+            Err(SiftError::FilterSetting {
+                setting: "seed_rule",
+                ..
+            })
+        ));
+    }
+}
