@@ -1,15 +1,14 @@
-//! The views: each `*_ui` function renders part of [`AppState`] and pushes the user's actions
-//! as [`Command`]s; none of them changes the state itself.
+//! The controls around the plots: the summary bar, Open, the threshold, the filter and export
+//! forms and the log. Like every `*_ui` function, each renders part of [`AppState`] and pushes
+//! the user's actions as [`Command`]s; none of them changes the state itself.
 
 use egui::{Color32, RichText, Ui};
-use egui_extras::{Column, TableBuilder};
-use egui_plot::{Bar, BarChart, Legend, Line, Plot, PlotPoints, Points, VLine};
 
 use sift::export::ExportFormat;
 use sift::filter::Statistic;
 use sift::selection::ScoreAxis;
 
-use super::state::{AppState, Colouring, Command, Level, SortColumn};
+use super::state::{AppState, Colouring, Command, Level};
 
 /// Colours used throughout.
 pub mod palette {
@@ -35,8 +34,13 @@ pub mod palette {
 /// Commands pushed by the views during one frame.
 pub type Commands = Vec<Command>;
 
-fn percent(x: f64) -> String {
+pub(crate) fn percent(x: f64) -> String {
     format!("{:.1}%", 100.0 * x)
+}
+
+/// A rate that may be undefined (the precision of an empty selection): "n/a" then.
+pub(crate) fn percent_or_na(x: Option<f64>) -> String {
+    x.map_or_else(|| "n/a".to_string(), percent)
 }
 
 /// The summary bar: dataset facts, the selection, and live metrics against labels.
@@ -67,7 +71,7 @@ pub fn summary_ui(ui: &mut Ui, state: &AppState) {
             ui.separator();
             ui.label(format!(
                 "precision {}  recall {}  accuracy {}",
-                percent(c.precision()),
+                percent_or_na(c.precision()),
                 percent(c.recall()),
                 percent(c.accuracy())
             ))
@@ -204,7 +208,7 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
 
 /// A threshold as the analyst reads it: three decimals, or three significant digits below 0.1
 /// (a min p cut of 0.0123 is not 0.012).
-fn theta_text(theta: f64) -> String {
+pub(crate) fn theta_text(theta: f64) -> String {
     if theta >= 0.1 || theta == 0.0 {
         format!("{theta:.3}")
     } else {
@@ -222,7 +226,7 @@ fn hindsight_ui(ui: &mut Ui, q: &sift::selection::RankingQuality, out: &mut Comm
                 "labels' best cut {:.3}: accuracy {}, precision {}",
                 q.rounded_threshold(3),
                 percent(c.accuracy()),
-                percent(c.precision())
+                percent_or_na(c.precision())
             )
         } else {
             format!(
@@ -248,511 +252,6 @@ fn hindsight_ui(ui: &mut Ui, q: &sift::selection::RankingQuality, out: &mut Comm
     });
 }
 
-/// Bars of a histogram at the bin centres.
-fn bars(counts: &[u32], centre: impl Fn(usize) -> f64, width: f64) -> Vec<Bar> {
-    counts
-        .iter()
-        .enumerate()
-        .map(|(i, &c)| Bar::new(centre(i), f64::from(c)).width(width))
-        .collect()
-}
-
-/// The bars of a histogram: all episodes (or experts and others stacked, by label), and the
-/// selection overlaid narrower. `counts` = [all, selected, expert].
-fn histogram_bars(
-    plot_ui: &mut egui_plot::PlotUi<'_>,
-    [all, selected, expert]: [&[u32]; 3],
-    label_mode: bool,
-    centre: impl Fn(usize) -> f64 + Copy,
-    width: f64,
-) {
-    if label_mode {
-        let other: Vec<u32> = all.iter().zip(expert).map(|(a, e)| a - e).collect();
-        let experts =
-            BarChart::new("expert (label)", bars(expert, centre, width)).color(palette::EXPERT);
-        let others = BarChart::new("other (label)", bars(&other, centre, width))
-            .color(palette::OTHER)
-            .stack_on(&[&experts]);
-        plot_ui.bar_chart(experts);
-        plot_ui.bar_chart(others);
-    } else {
-        plot_ui.bar_chart(BarChart::new("all", bars(all, centre, width)).color(palette::ALL));
-    }
-    plot_ui.bar_chart(
-        BarChart::new("selected", bars(selected, centre, width * 0.6)).color(palette::SELECTED),
-    );
-}
-
-/// The return histogram: all episodes, the selection overlaid, or ground truth.
-pub fn return_histogram_ui(ui: &mut Ui, state: &AppState) {
-    let Some(bins) = state.selection.return_bins else {
-        return;
-    };
-    let s = &state.selection;
-    let w = bins.width();
-    let centre = |i| bins.centre(i);
-    Plot::new("return_histogram")
-        .legend(Legend::default())
-        .x_axis_label("episode return")
-        .y_axis_label("episodes")
-        .allow_scroll(false)
-        .show(ui, |plot_ui| {
-            let label_mode = state.colouring == Colouring::Label && !s.returns_expert.is_empty();
-            histogram_bars(
-                plot_ui,
-                [&s.returns_all, &s.returns_selected, &s.returns_expert],
-                label_mode,
-                centre,
-                w,
-            );
-        });
-}
-
-/// The confidence histogram; theta_conf is a line the user drags (or clicks) on the plot.
-pub fn confidence_histogram_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
-    let s = &state.selection;
-    let (Some(b), Some(axis)) = (s.confidence_bins, s.confidence_axis) else {
-        ui.centered_and_justified(|ui| ui.weak("No confidences: run the filter or open a result."));
-        state.theta_handle = None;
-        return;
-    };
-    let (x_lo, x_hi) = axis.range();
-    let w = b.width();
-    let centre = |i| b.centre(i);
-    let theta = state.theta;
-    let statistic = state
-        .data
-        .as_ref()
-        .map_or(Statistic::Mean, |d| d.statistic)
-        .label();
-    let label_mode = state.colouring == Colouring::Label && !s.confidence_expert.is_empty();
-    let response = Plot::new("confidence_histogram")
-        .legend(Legend::default())
-        .x_axis_label(format!(
-            "confidence = {statistic}  (drag to set theta_conf)"
-        ))
-        .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
-        .x_grid_spacer(axis_grid(axis))
-        .y_axis_label("episodes")
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .allow_double_click_reset(false)
-        .include_x(x_lo)
-        .include_x(x_hi)
-        .include_y(0.0)
-        .show(ui, |plot_ui| {
-            histogram_bars(
-                plot_ui,
-                [
-                    &s.confidence_all,
-                    &s.confidence_selected,
-                    &s.confidence_expert,
-                ],
-                label_mode,
-                centre,
-                w,
-            );
-            plot_ui.vline(
-                VLine::new(
-                    format!("theta_conf {}", theta_text(theta)),
-                    axis.to_axis(theta),
-                )
-                .color(palette::THETA)
-                .width(2.5),
-            );
-            let r = plot_ui.response();
-            let dragging = r.dragged() || r.clicked() || r.drag_started() || r.drag_stopped();
-            let new_theta = if dragging {
-                plot_ui.pointer_coordinate().map(|p| axis.from_axis(p.x))
-            } else {
-                None
-            };
-            let t = plot_ui.transform();
-            let x0 = t.position_from_point_x(x_lo);
-            let x1 = t.position_from_point_x(x_hi);
-            (new_theta, x0, x1)
-        });
-    let (new_theta, x0, x1) = response.inner;
-    state.theta_handle = Some(super::state::ThetaHandle {
-        x_at_lo: x0,
-        x_at_hi: x1,
-        y_mid: response.response.rect.center().y,
-        axis,
-    });
-    if let Some(t) = new_theta
-        && (t - theta).abs() > f64::EPSILON
-    {
-        out.push(Command::SetTheta(t));
-    }
-    if response.response.hovered() {
-        ui.ctx().set_cursor_icon(egui::CursorIcon::ResizeHorizontal);
-    }
-}
-
-/// A tick label of a confidence axis: the probability, as a power of ten on the log axis.
-fn axis_tick(axis: ScoreAxis, x: f64) -> String {
-    match axis {
-        ScoreAxis::Linear => {
-            let s = format!("{x:.3}");
-            s.trim_end_matches('0').trim_end_matches('.').to_owned()
-        }
-        ScoreAxis::Log10 if (x - x.round()).abs() < 1e-9 => match x.round() as i32 {
-            0 => "1".to_owned(),
-            k => format!("1e{k}"),
-        },
-        ScoreAxis::Log10 => format!("{:.0e}", 10f64.powf(x)),
-    }
-}
-
-/// Grid lines of a confidence axis: egui's default, or one a decade on the log axis (its
-/// default picks steps of 10 decades on a narrow plot and labels nothing).
-fn axis_grid(axis: ScoreAxis) -> Box<dyn Fn(egui_plot::GridInput) -> Vec<egui_plot::GridMark>> {
-    match axis {
-        ScoreAxis::Linear => egui_plot::log_grid_spacer(10),
-        ScoreAxis::Log10 => egui_plot::uniform_grid_spacer(|_| [1.0, 2.0, 6.0]),
-    }
-}
-
-/// Return against confidence, one point per episode, coloured by selection or label.
-pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
-    let Some(data) = &state.data else { return };
-    let Some(conf) = &data.confidence else {
-        ui.centered_and_justified(|ui| ui.weak("No confidences to plot."));
-        return;
-    };
-    let axis = ScoreAxis::of(data.statistic);
-    let (x_lo, x_hi) = axis.range();
-    let mut groups: [Vec<[f64; 2]>; 2] = [Vec::new(), Vec::new()];
-    for (i, (&c, &r)) in conf.iter().zip(&data.returns).enumerate() {
-        let hot = match (state.colouring, &data.expert) {
-            (Colouring::Label, Some(e)) => e[i],
-            _ => state.selection.mask.get(i).copied().unwrap_or(false),
-        };
-        groups[usize::from(hot)].push([axis.to_axis(c), r]);
-    }
-    let (names, colours) = match (state.colouring, &data.expert) {
-        (Colouring::Label, Some(_)) => (
-            ["other (label)", "expert (label)"],
-            [palette::OTHER, palette::EXPERT],
-        ),
-        _ => (
-            ["not selected", "selected"],
-            [palette::ALL, palette::SELECTED],
-        ),
-    };
-    let focus = state.playback.episode;
-    let response = Plot::new("scatter")
-        .legend(Legend::default().position(egui_plot::Corner::RightBottom))
-        .x_axis_label(data.statistic.label())
-        .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
-        .x_grid_spacer(axis_grid(axis))
-        .y_axis_label("return")
-        .include_x(x_lo)
-        .include_x(x_hi)
-        .show(ui, |plot_ui| {
-            for k in 0..2 {
-                plot_ui.points(
-                    Points::new(names[k], PlotPoints::from(std::mem::take(&mut groups[k])))
-                        .color(colours[k])
-                        .radius(2.5),
-                );
-            }
-            if let Some(e) = focus {
-                plot_ui.points(
-                    Points::new(
-                        "focused",
-                        PlotPoints::from(vec![[axis.to_axis(conf[e]), data.returns[e]]]),
-                    )
-                    .color(Color32::WHITE)
-                    .radius(5.0)
-                    .filled(false),
-                );
-            }
-            plot_ui.vline(
-                VLine::new("theta_conf", axis.to_axis(state.theta))
-                    .color(palette::THETA)
-                    .width(2.0),
-            );
-            if plot_ui.response().clicked() {
-                plot_ui.pointer_coordinate()
-            } else {
-                None
-            }
-        });
-    // A click focuses the nearest episode (in plot units scaled to the view).
-    if let Some(p) = response.inner {
-        let bounds = response.transform.bounds();
-        let sx = bounds.width().max(f64::EPSILON);
-        let sy = bounds.height().max(f64::EPSILON);
-        let nearest = conf
-            .iter()
-            .zip(&data.returns)
-            .enumerate()
-            .map(|(i, (&c, &r))| {
-                let x = axis.to_axis(c);
-                (i, ((x - p.x) / sx).powi(2) + ((r - p.y) / sy).powi(2))
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((i, _)) = nearest {
-            out.push(Command::Focus(i));
-        }
-    }
-}
-
-fn sort_header(ui: &mut Ui, state: &AppState, column: SortColumn, title: &str, out: &mut Commands) {
-    let arrow = if state.table.sort == column {
-        if state.table.ascending { " ^" } else { " v" }
-    } else {
-        ""
-    };
-    if ui
-        .add(egui::Button::new(RichText::new(format!("{title}{arrow}")).strong()).frame(false))
-        .on_hover_text("Sort")
-        .clicked()
-    {
-        out.push(Command::SortBy(column));
-    }
-}
-
-/// The episode table: virtualised rows, sortable, click to focus, overrides per row.
-pub fn table_ui(ui: &mut Ui, state: &mut AppState, out: &mut Commands) {
-    let Some(data) = &state.data else { return };
-    let has_conf = data.confidence.is_some();
-    let has_labels = data.policy.is_some();
-    let row_height = 20.0;
-    let scroll_to = state.table.scroll_to.take();
-    let mut table = TableBuilder::new(ui)
-        .id_salt("episodes")
-        .striped(true)
-        .resizable(true)
-        .sense(egui::Sense::click())
-        .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
-        .column(Column::exact(52.0))
-        .column(Column::exact(70.0))
-        .column(Column::exact(52.0))
-        .column(Column::exact(60.0))
-        .column(Column::exact(80.0))
-        .column(Column::exact(60.0))
-        .column(Column::initial(110.0).at_least(60.0))
-        .column(Column::exact(64.0))
-        .column(Column::remainder().at_least(120.0))
-        .min_scrolled_height(0.0);
-    if let Some(e) = scroll_to
-        && let Some(row) = state.table.order.iter().position(|&i| i == e)
-    {
-        table = table.scroll_to_row(row, Some(egui::Align::Center));
-    }
-    table
-        .header(22.0, |mut header| {
-            let cols = [
-                (SortColumn::Index, "#"),
-                (SortColumn::Return, "return"),
-                (SortColumn::Length, "steps"),
-                (SortColumn::Success, "success"),
-                (SortColumn::Confidence, "mean p"),
-                (SortColumn::Min, "min p"),
-                (SortColumn::Label, "label"),
-                (SortColumn::Selected, "selected"),
-            ];
-            for (c, title) in cols {
-                header.col(|ui| sort_header(ui, state, c, title, out));
-            }
-            header.col(|ui| {
-                ui.strong("override");
-            });
-        })
-        .body(|body| {
-            body.rows(row_height, state.table.order.len(), |mut row| {
-                let e = state.table.order[row.index()];
-                let selected = state.selection.mask.get(e).copied().unwrap_or(false);
-                row.set_selected(state.playback.episode == Some(e));
-                row.col(|ui| {
-                    ui.label(data.file_index(e).to_string());
-                });
-                row.col(|ui| {
-                    ui.label(format!("{:.1}", data.returns[e]));
-                });
-                row.col(|ui| {
-                    ui.label(data.lens[e].to_string());
-                });
-                row.col(|ui| {
-                    ui.label(if data.success[e] { "yes" } else { "no" });
-                });
-                row.col(|ui| {
-                    if has_conf {
-                        let c = data.confidence_mean.as_ref().map_or(f64::NAN, |c| c[e]);
-                        ui.label(format!("{c:.4}"));
-                    } else {
-                        ui.weak("–");
-                    }
-                });
-                row.col(|ui| {
-                    match data.confidence_min.as_ref() {
-                        Some(m) => ui.label(format!("{:.3}", m[e])),
-                        None => ui.weak("–"),
-                    };
-                });
-                row.col(|ui| {
-                    if has_labels {
-                        let p = data.policy.as_ref().map_or("", |p| p[e].as_str());
-                        let expert = data.expert.as_ref().is_some_and(|x| x[e]);
-                        ui.label(RichText::new(p).color(if expert {
-                            palette::EXPERT
-                        } else {
-                            palette::OTHER
-                        }));
-                    } else {
-                        ui.weak("–");
-                    }
-                });
-                row.col(|ui| {
-                    if selected {
-                        ui.label(RichText::new("yes").color(palette::SELECTED));
-                    } else {
-                        ui.weak("no");
-                    }
-                });
-                row.col(|ui| {
-                    let current = state.overrides.get(&e).copied();
-                    for (value, text) in [
-                        (None, "auto"),
-                        (Some(true), "include"),
-                        (Some(false), "exclude"),
-                    ] {
-                        if ui.selectable_label(current == value, text).clicked() && current != value
-                        {
-                            out.push(Command::SetOverride(e, value));
-                        }
-                    }
-                });
-                if row.response().clicked() {
-                    out.push(Command::Focus(e));
-                }
-            });
-        });
-}
-
-/// The focused episode over time: reward and per-step p(expert), with a scrub cursor.
-pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
-    let (Some(data), Some(e)) = (&state.data, state.playback.episode) else {
-        ui.weak("Click an episode in the table or the scatter plot.");
-        return;
-    };
-    let ds = &data.ds;
-    let ep = ds.episodes()[e];
-    let rewards = &ds.rewards()[ep.rows()];
-    let step = state.playback.step.min(ep.len.saturating_sub(1));
-    ui.horizontal(|ui| {
-        let play = if state.playback.playing {
-            "Pause"
-        } else {
-            "Play"
-        };
-        if ui.button(play).on_hover_text("Space").clicked() {
-            out.push(Command::TogglePlay);
-        }
-        if ui
-            .button("< Prev")
-            .on_hover_text("Previous episode (Up / P)")
-            .clicked()
-        {
-            out.push(Command::StepFocus(-1));
-        }
-        if ui
-            .button("Next >")
-            .on_hover_text("Next episode (Down / N)")
-            .clicked()
-        {
-            out.push(Command::StepFocus(1));
-        }
-        let mut s = step;
-        if ui
-            .add(egui::Slider::new(&mut s, 0..=ep.len.saturating_sub(1)).text("step"))
-            .changed()
-        {
-            out.push(Command::SetStep(s));
-        }
-        ui.label(format!(
-            "t = {:.2} s",
-            step as f32 * sift::trifinger::STEP_DT_S
-        ));
-        #[cfg(feature = "rerun")]
-        if ui
-            .button("Open in Rerun")
-            .on_hover_text("Spawn the Rerun viewer (or save an .rrd when `rerun` is not on PATH)")
-            .clicked()
-        {
-            out.push(Command::OpenInRerun);
-        }
-    });
-    let mut info = format!(
-        "episode {}  return {:.1}  {}",
-        data.file_index(e),
-        data.returns[e],
-        if data.success[e] {
-            "success"
-        } else {
-            "no success"
-        }
-    );
-    if let (Some(mean), Some(min)) = (&data.confidence_mean, &data.confidence_min) {
-        info.push_str(&format!("  mean p {:.4}  min p {:.4}", mean[e], min[e]));
-    } else if let Some(c) = &data.confidence {
-        info.push_str(&format!("  confidence {:.4}", c[e]));
-    }
-    if let Some(p) = &data.policy {
-        info.push_str(&format!("  label {}", p[e]));
-    }
-    if let Some(&o) = state.overrides.get(&e) {
-        info.push_str(if o { "  (forced in)" } else { "  (forced out)" });
-    }
-    ui.label(info);
-    let probabilities = data.episode_probabilities(e);
-    let response = Plot::new("episode_detail")
-        .legend(Legend::default())
-        .x_axis_label("step")
-        .include_y(0.0)
-        .include_y(1.0)
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .height(ui.available_height().min(180.0))
-        .show(ui, |plot_ui| {
-            let r: PlotPoints = rewards
-                .iter()
-                .enumerate()
-                .map(|(i, &v)| [i as f64, f64::from(v)])
-                .collect();
-            plot_ui.line(Line::new("reward", r).color(palette::EXPERT));
-            if let Some(p) = probabilities {
-                let p: PlotPoints = p
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &v)| [i as f64, f64::from(v)])
-                    .collect();
-                plot_ui.line(Line::new("p(expert)", p).color(palette::SELECTED));
-            }
-            plot_ui.vline(VLine::new("cursor", step as f64).color(palette::THETA));
-            let r = plot_ui.response();
-            if r.dragged() || r.clicked() {
-                plot_ui.pointer_coordinate().map(|p| p.x)
-            } else {
-                None
-            }
-        });
-    if let Some(x) = response.inner {
-        out.push(Command::SetStep(
-            x.round().clamp(0.0, (ep.len - 1) as f64) as usize
-        ));
-    }
-    if probabilities.is_none() && data.confidence.is_some() {
-        ui.weak("Per-step p(expert) is not stored with this result.");
-    }
-}
-
 /// The background jobs: filter (with its settings) and export (with its settings).
 pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut Commands) {
     ui.heading("Filter");
@@ -776,7 +275,7 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     .clicked()
                     && let Some(task) = task
                 {
-                    f = f.paper(task);
+                    f = f.switch_to(sift::workspace::Recipe::Paper, task);
                 }
                 if ui
                     .add_enabled(task.is_some(), egui::Button::new("Sift"))
@@ -787,7 +286,7 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     .clicked()
                     && let Some(task) = task
                 {
-                    f = f.sift(task);
+                    f = f.switch_to(sift::workspace::Recipe::Sift, task);
                 }
             });
             ui.horizontal(|ui| {

@@ -1,70 +1,21 @@
 //! The app's state: plain structs the `*_ui` functions render, and the [`Command`]s that are the
 //! only way to change them (applied in one place, `SiftApp::apply`).
 
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 
-use anyhow::{Context as _, Result};
-
-use sift::dataset::labels::Labels;
-use sift::dataset::stats::episode_stats;
 use sift::dataset::{FieldName, Task};
 use sift::export::ExportFormat;
-use sift::filter::{EpisodeScore, FilterResult, Statistic};
-use sift::formats::result::{LoadedResult, read_result, result_sidecar};
-use sift::formats::{self, ReadOptions};
-use sift::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis, SelectionView};
+use sift::filter::{EpisodeScore, FilterOutcome, Statistic, Threshold};
+use sift::formats::ReadOptions;
+use sift::selection::{Overrides, ScoreAxis, SelectionView};
 use sift::symmetry::{Rotation, Symmetry};
+use sift::workspace::{
+    FilterOptions, OpenRequest, Recipe, ResultChoice, ThresholdChoice, Workspace,
+};
 use sift::{Dataset, LayoutKind};
 
-/// A loaded dataset with everything derived from it once.
-pub struct DatasetView {
-    /// Where it came from.
-    pub path: PathBuf,
-    /// The layout the user forced, if any.
-    pub layout_override: Option<LayoutKind>,
-    /// The arrays.
-    pub ds: Arc<Dataset>,
-    /// Return per episode.
-    pub returns: Vec<f64>,
-    /// Transitions per episode.
-    pub lens: Vec<usize>,
-    /// Success at the last step.
-    pub success: Vec<bool>,
-    /// Ground truth, when labels are known.
-    pub expert: Option<Vec<bool>>,
-    /// The policy that made each episode (from the labels).
-    pub policy: Option<Vec<String>>,
-    /// The labels themselves (exports carry them along).
-    pub labels: Option<Labels>,
-    /// Where the labels came from.
-    pub labels_path: Option<PathBuf>,
-    /// The score theta_conf applies to, per episode, when a result is loaded or a filter ran:
-    /// a copy of the column of [`DatasetView::statistic`].
-    pub confidence: Option<Vec<f64>>,
-    /// Which statistic of p(expert) `confidence` is (the result's, until the analyst picks
-    /// another).
-    pub statistic: Statistic,
-    /// Mean p(expert) per episode (filter results only).
-    pub confidence_mean: Option<Vec<f64>>,
-    /// Minimum p(expert) per episode.
-    pub confidence_min: Option<Vec<f64>>,
-    /// 10th percentile.
-    pub confidence_p10: Option<Vec<f64>>,
-    /// How well the confidence ranks the labelled experts (when both exist), with the best
-    /// threshold in hindsight. Follows `confidence` (see [`DatasetView::refresh_ranking`]).
-    pub ranking: Option<RankingQuality>,
-    /// Per-step p(expert) of every transition.
-    pub step_probabilities: Option<Arc<Vec<f32>>>,
-    /// The filter result the confidences came from (kept for saving).
-    pub filter: Option<FilterResult>,
-    /// Where the result came from.
-    pub result_path: Option<PathBuf>,
-    /// What the load noticed (shown in the log).
-    pub warnings: Vec<String>,
-    /// The stored selection of a result without confidences (a minimal selection file).
-    pub stored_selection: Option<Vec<bool>>,
-}
+pub use sift::workspace::display_name;
 
 /// What to load.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -79,183 +30,22 @@ pub struct LoadRequest {
     pub layout: Option<LayoutKind>,
 }
 
-impl DatasetView {
-    /// Loads a dataset, its labels and its result (blocking; run on a job thread).
-    pub fn load(request: &LoadRequest, stage: &dyn Fn(&str)) -> Result<Self> {
-        stage("reading the dataset");
-        let options = ReadOptions {
-            layout: request.layout,
-            ..ReadOptions::default()
-        };
-        let ds = formats::read(&request.dataset, &options)?;
-        stage("computing episode statistics");
-        let stats = episode_stats(&ds);
-        let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
-        let lens: Vec<usize> = ds.episodes().iter().map(|e| e.len).collect();
-        let success: Vec<bool> = stats.iter().map(|s| s.success).collect();
-        stage("reading labels");
-        let labels_path = request.labels.clone().or_else(|| {
-            let sidecar = formats::labels_sidecar(&request.dataset);
-            sidecar.is_file().then_some(sidecar)
-        });
-        let labels = match &labels_path {
-            Some(p) => Some(formats::read_labels(p)?),
-            None => None,
-        };
-        let (expert, policy) = match &labels {
-            Some(l) => {
-                let rows = l.for_dataset(&ds)?;
-                (
-                    Some(rows.iter().map(|r| r.is_expert).collect()),
-                    Some(rows.iter().map(|r| r.policy.clone()).collect()),
-                )
-            }
-            None => (None, None),
-        };
-        let mut view = DatasetView {
-            path: request.dataset.clone(),
-            layout_override: request.layout,
-            ds: Arc::new(ds),
-            returns,
-            lens,
-            success,
-            expert,
-            policy,
-            labels,
-            labels_path,
-            confidence: None,
-            statistic: Statistic::Mean,
-            confidence_mean: None,
-            confidence_min: None,
-            confidence_p10: None,
-            ranking: None,
-            step_probabilities: None,
-            filter: None,
-            result_path: None,
-            warnings: Vec::new(),
-            stored_selection: None,
-        };
-        let result_path = request.result.clone().or_else(|| {
-            let sidecar = result_sidecar(&request.dataset);
-            sidecar.is_file().then_some(sidecar)
-        });
-        if let Some(p) = result_path {
-            stage("reading the filter result");
-            let loaded = read_result(&p, &view.ds)
-                .with_context(|| format!("opening the result {}", p.display()))?;
-            view.set_result(loaded);
-        }
-        Ok(view)
-    }
-
-    /// Takes the confidences of a result file.
-    pub fn set_result(&mut self, loaded: LoadedResult) {
-        self.warnings.extend(loaded.warnings.iter().cloned());
-        match loaded.filter {
-            Some(f) => self.set_filter(f, loaded.step_probabilities),
-            None => {
-                // A minimal selection: no scores, only what it selects.
-                self.confidence = None;
-                self.confidence_mean = None;
-                self.confidence_min = None;
-                self.confidence_p10 = None;
-                self.step_probabilities = None;
-                self.filter = None;
-                self.stored_selection = Some(loaded.selected);
-            }
-        }
-        self.refresh_ranking();
-        self.result_path = Some(loaded.path);
-    }
-
-    /// Takes a filter result (from a file or a run in the app): the per-episode columns are
-    /// derived from its episode scores, in one place.
-    pub fn set_filter(&mut self, result: FilterResult, step_probabilities: Option<Vec<f32>>) {
-        self.statistic = result.statistic;
-        self.set_scores(&result.episodes);
-        self.step_probabilities = step_probabilities.map(Arc::new);
-        self.stored_selection = None;
-        self.filter = Some(result);
-    }
-
-    /// Takes the episode scores (a result, or a filter turn in the app) and what follows.
-    pub fn set_scores(&mut self, episodes: &[EpisodeScore]) {
-        let first = self.ds.origin().first_episode;
-        let column = |get: fn(&EpisodeScore) -> f64| {
-            let mut v = vec![f64::NAN; self.ds.n_episodes()];
-            for e in episodes {
-                if let Some(i) = e.index.checked_sub(first).filter(|&i| i < v.len()) {
-                    v[i] = get(e);
-                }
-            }
-            v
-        };
-        self.confidence_mean = Some(column(|e| e.confidence));
-        self.confidence_min = Some(column(|e| e.min));
-        self.confidence_p10 = Some(column(|e| e.p10));
-        self.set_statistic(self.statistic);
-    }
-
-    /// Makes `statistic` the score theta_conf applies to (when the result has scores).
-    pub fn set_statistic(&mut self, statistic: Statistic) {
-        self.statistic = statistic;
-        let column = match statistic {
-            Statistic::Mean => &self.confidence_mean,
-            Statistic::Min => &self.confidence_min,
-            Statistic::P10 => &self.confidence_p10,
-        };
-        if column.is_some() {
-            self.confidence = column.clone();
-        }
-        self.refresh_ranking();
-    }
-
-    /// Recomputes [`DatasetView::ranking`] after the confidence changed (once, not per frame).
-    pub fn refresh_ranking(&mut self) {
-        self.ranking = match (&self.confidence, &self.expert) {
-            (Some(c), Some(e)) => RankingQuality::of(c, e),
-            _ => None,
-        };
-    }
-
-    /// The columns the selection is computed from.
-    pub fn columns(&self) -> EpisodeColumns<'_> {
-        EpisodeColumns {
-            returns: &self.returns,
-            lens: &self.lens,
-            confidence: self.confidence.as_deref(),
-            axis: ScoreAxis::of(self.statistic),
-            expert: self.expert.as_deref(),
+impl LoadRequest {
+    /// The library's open request (the sidecars by default).
+    pub fn open_request(&self) -> OpenRequest {
+        OpenRequest {
+            dataset: self.dataset.clone(),
+            read: ReadOptions {
+                layout: self.layout,
+                ..ReadOptions::default()
+            },
+            labels: self.labels.clone(),
+            result: self
+                .result
+                .clone()
+                .map_or(ResultChoice::Sidecar, ResultChoice::File),
         }
     }
-
-    /// The dataset's task.
-    pub fn task(&self) -> Task {
-        self.ds.layout().task
-    }
-
-    /// The file index of dataset episode `e`.
-    pub fn file_index(&self, e: usize) -> usize {
-        self.ds.origin().first_episode + e
-    }
-
-    /// Per-step p(expert) of one episode.
-    pub fn episode_probabilities(&self, e: usize) -> Option<&[f32]> {
-        let rows = self.ds.episodes().get(e)?.rows();
-        self.step_probabilities.as_ref()?.get(rows)
-    }
-
-    /// The file name, for titles.
-    pub fn name(&self) -> String {
-        display_name(&self.path)
-    }
-}
-
-/// The last component of a path.
-pub fn display_name(path: &Path) -> String {
-    path.file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| path.display().to_string())
 }
 
 /// Columns of the episode table.
@@ -376,7 +166,7 @@ pub struct EpisodeCache {
 
 impl EpisodeCache {
     /// Makes sure the cache holds `episode` of `view`.
-    pub fn ensure(&mut self, view: &DatasetView, episode: usize) {
+    pub fn ensure(&mut self, view: &Workspace, episode: usize) {
         if self.episode == Some(episode) {
             return;
         }
@@ -398,9 +188,11 @@ impl EpisodeCache {
     }
 }
 
-/// Settings of a filter run started from the app.
+/// Settings of a filter run started from the app: a recipe and the settings the form shows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterForm {
+    /// The recipe the settings below change (its other settings stay).
+    pub recipe: Recipe,
     /// Epochs per turn.
     pub epochs: usize,
     /// Maximum turns.
@@ -422,50 +214,72 @@ pub struct FilterForm {
 impl Default for FilterForm {
     fn default() -> Self {
         FilterForm {
-            epochs: 20,
-            max_turns: 5,
-            adaptive: false,
+            // Suits the 40-episode sample (both recipes stop at its seed there): the paper's
+            // recipe with real negatives at theta 0.5.
             real_negatives: true,
-            // Suits the 40-episode sample (the recipes below stop at its seed there).
             theta: 0.5,
-            statistic: Statistic::Mean,
-            max_growth: None,
-            seed: 0,
+            ..FilterForm::paper(Task::Push)
         }
     }
 }
 
 impl FilterForm {
-    /// The paper's recipe for a task (the mean p, theta_conf 0.96 push / 0.95 lift, synthetic
-    /// negatives only), keeping the form's epochs, turns and seed.
-    pub fn paper(&self, task: Task) -> Self {
+    /// The form filled with a recipe's settings for a task.
+    pub fn of_recipe(recipe: Recipe, task: Task) -> Self {
+        let config = recipe.config(task);
+        let (adaptive, theta) = match config.threshold {
+            Threshold::Fixed { theta } => (false, theta),
+            Threshold::Adaptive { cap } => (true, cap),
+        };
         FilterForm {
-            adaptive: false,
-            real_negatives: false,
-            theta: match task {
-                Task::Push => 0.96,
-                Task::Lift => 0.95,
-            },
-            statistic: Statistic::Mean,
-            max_growth: None,
-            ..self.clone()
+            recipe,
+            epochs: config.epochs,
+            max_turns: config.max_turns,
+            adaptive,
+            real_negatives: config.negatives.low_confidence_transition > 0.0,
+            theta,
+            statistic: config.statistic,
+            max_growth: config.max_growth,
+            seed: config.seed,
         }
     }
 
-    /// Sift's recipe, as `sift filter --recipe sift`: the min p >= 0.01, real negatives, the
-    /// positives grow at most x2 a turn (the best measured on the push sets, docs/RESULTS.md).
-    pub fn sift(&self, task: Task) -> Self {
-        let recipe = sift::filter::FilterConfig::sift_recipe(task);
+    /// The paper's recipe for a task.
+    pub fn paper(task: Task) -> Self {
+        FilterForm::of_recipe(Recipe::Paper, task)
+    }
+
+    /// This form's epochs, turns and seed on another form.
+    pub fn with_schedule(self, epochs: usize, max_turns: usize, seed: u64) -> Self {
         FilterForm {
-            adaptive: false,
-            real_negatives: recipe.negatives.low_confidence_transition > 0.0,
-            theta: match recipe.threshold {
-                sift::filter::Threshold::Fixed { theta } => theta,
-                sift::filter::Threshold::Adaptive { cap } => cap,
-            },
-            statistic: recipe.statistic,
-            max_growth: recipe.max_growth,
-            ..self.clone()
+            epochs,
+            max_turns,
+            seed,
+            ..self
+        }
+    }
+
+    /// `recipe` for `task`, keeping this form's epochs, turns and seed.
+    pub fn switch_to(&self, recipe: Recipe, task: Task) -> Self {
+        FilterForm::of_recipe(recipe, task).with_schedule(self.epochs, self.max_turns, self.seed)
+    }
+
+    /// The form as overrides of its recipe (what the run's config is built from).
+    pub fn options(&self) -> FilterOptions {
+        FilterOptions {
+            recipe: self.recipe,
+            seed: Some(self.seed),
+            epochs: Some(self.epochs),
+            max_turns: Some(self.max_turns),
+            real_negatives: Some(self.real_negatives),
+            statistic: Some(self.statistic),
+            threshold: Some(if self.adaptive {
+                ThresholdChoice::Adaptive
+            } else {
+                ThresholdChoice::Fixed(self.theta)
+            }),
+            max_growth: Some(self.max_growth),
+            ..FilterOptions::default()
         }
     }
 }
@@ -526,7 +340,7 @@ pub enum Colouring {
 /// Everything the views render.
 pub struct AppState {
     /// The dataset, once loaded.
-    pub data: Option<DatasetView>,
+    pub data: Option<Workspace>,
     /// theta_conf.
     pub theta: f64,
     /// Manual overrides (dataset episodes).
@@ -741,6 +555,80 @@ pub enum Command {
     Export,
     /// Cancel the running export.
     CancelExport,
+    /// Where the confidence plot draws theta this frame (`None`: no plot).
+    SetThetaHandle(Option<ThetaHandle>),
+    /// The table scrolled to the requested row.
+    ScrolledTo,
+    /// A background job's status line and fraction done.
+    JobStatus(JobKind, String, Option<f32>),
+    /// A background job's thread has ended.
+    JobEnded(JobKind),
+    /// A line for the status log.
+    Log(Level, String),
+    /// The load job finished: show this dataset.
+    Loaded(Handoff<Workspace>),
+    /// A filter turn finished: show its scores at its threshold.
+    FilterTurn {
+        /// The statistic the run selects by.
+        statistic: Statistic,
+        /// The turn's threshold.
+        theta: f64,
+        /// Every episode's scores.
+        episodes: Vec<EpisodeScore>,
+        /// The turn in a line, for the log.
+        summary: String,
+    },
+    /// The filter run finished.
+    FilterDone(Box<FilterOutcome>),
+    /// Playback's fractional step carried to the next frame.
+    SetPlaybackCarry(f64),
+}
+
+/// The background jobs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JobKind {
+    /// Opening a dataset.
+    Load,
+    /// A filter run.
+    Filter,
+    /// An export.
+    Export,
+    /// Logging to Rerun.
+    Rerun,
+}
+
+/// A value moved out of a job into [`SiftApp::apply`](super::SiftApp::apply) by a command; it
+/// can be taken once. Commands compare by identity for it.
+pub struct Handoff<T>(Arc<Mutex<Option<T>>>);
+
+impl<T> Clone for Handoff<T> {
+    fn clone(&self) -> Self {
+        Handoff(Arc::clone(&self.0))
+    }
+}
+
+impl<T> Handoff<T> {
+    /// Wraps a value.
+    pub fn new(value: T) -> Self {
+        Handoff(Arc::new(Mutex::new(Some(value))))
+    }
+
+    /// The value, the first time.
+    pub fn take(&self) -> Option<T> {
+        self.0.lock().ok().and_then(|mut v| v.take())
+    }
+}
+
+impl<T> PartialEq for Handoff<T> {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+impl<T> std::fmt::Debug for Handoff<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Handoff(..)")
+    }
 }
 
 /// The persisted part of the state.

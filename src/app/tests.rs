@@ -112,7 +112,7 @@ fn the_sample_opens_with_its_result_and_labels() {
         "summary shows '{text}'"
     );
     let c = core.summary.confusion.unwrap();
-    let metrics = format!("precision {:.1}%", 100.0 * c.precision());
+    let metrics = format!("precision {:.1}%", 100.0 * c.precision().unwrap());
     assert!(
         h.query_by_label_contains(&metrics).is_some(),
         "summary shows '{metrics}'"
@@ -459,7 +459,10 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
 #[test]
 fn open_in_rerun_saves_an_rrd_when_no_viewer_is_installed() {
     if sift::export::rerun::viewer_on_path() {
-        eprintln!("SKIP: a `rerun` viewer is on PATH; this test covers the no-viewer fallback");
+        sift::testing::skip(
+            "a `rerun` viewer is on PATH; this test covers the no-viewer fallback",
+            sift::testing::Prerequisite::Optional,
+        );
         return;
     }
     let mut h = loaded_sample();

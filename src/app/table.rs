@@ -1,0 +1,145 @@
+//! The episode table: every column sorts, rows are virtualised, a click focuses the episode,
+//! and each row has include / exclude buttons.
+
+use egui::{RichText, Ui};
+use egui_extras::{Column, TableBuilder};
+
+use super::panels::{Commands, palette};
+use super::state::{AppState, Command, SortColumn};
+
+fn sort_header(ui: &mut Ui, state: &AppState, column: SortColumn, title: &str, out: &mut Commands) {
+    let arrow = if state.table.sort == column {
+        if state.table.ascending { " ^" } else { " v" }
+    } else {
+        ""
+    };
+    if ui
+        .add(egui::Button::new(RichText::new(format!("{title}{arrow}")).strong()).frame(false))
+        .on_hover_text("Sort")
+        .clicked()
+    {
+        out.push(Command::SortBy(column));
+    }
+}
+
+/// The episode table: virtualised rows, sortable, click to focus, overrides per row.
+pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
+    let Some(data) = &state.data else { return };
+    let has_conf = data.confidence.is_some();
+    let has_labels = data.policy.is_some();
+    let row_height = 20.0;
+    let scroll_to = state.table.scroll_to;
+    if scroll_to.is_some() {
+        // Scrolled there this frame; the request is done.
+        out.push(Command::ScrolledTo);
+    }
+    let mut table = TableBuilder::new(ui)
+        .id_salt("episodes")
+        .striped(true)
+        .resizable(true)
+        .sense(egui::Sense::click())
+        .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
+        .column(Column::exact(52.0))
+        .column(Column::exact(70.0))
+        .column(Column::exact(52.0))
+        .column(Column::exact(60.0))
+        .column(Column::exact(80.0))
+        .column(Column::exact(60.0))
+        .column(Column::initial(110.0).at_least(60.0))
+        .column(Column::exact(64.0))
+        .column(Column::remainder().at_least(120.0))
+        .min_scrolled_height(0.0);
+    if let Some(e) = scroll_to
+        && let Some(row) = state.table.order.iter().position(|&i| i == e)
+    {
+        table = table.scroll_to_row(row, Some(egui::Align::Center));
+    }
+    table
+        .header(22.0, |mut header| {
+            let cols = [
+                (SortColumn::Index, "#"),
+                (SortColumn::Return, "return"),
+                (SortColumn::Length, "steps"),
+                (SortColumn::Success, "success"),
+                (SortColumn::Confidence, "mean p"),
+                (SortColumn::Min, "min p"),
+                (SortColumn::Label, "label"),
+                (SortColumn::Selected, "selected"),
+            ];
+            for (c, title) in cols {
+                header.col(|ui| sort_header(ui, state, c, title, out));
+            }
+            header.col(|ui| {
+                ui.strong("override");
+            });
+        })
+        .body(|body| {
+            body.rows(row_height, state.table.order.len(), |mut row| {
+                let e = state.table.order[row.index()];
+                let selected = state.selection.mask.get(e).copied().unwrap_or(false);
+                row.set_selected(state.playback.episode == Some(e));
+                row.col(|ui| {
+                    ui.label(data.file_index(e).to_string());
+                });
+                row.col(|ui| {
+                    ui.label(format!("{:.1}", data.returns[e]));
+                });
+                row.col(|ui| {
+                    ui.label(data.lens[e].to_string());
+                });
+                row.col(|ui| {
+                    ui.label(if data.success[e] { "yes" } else { "no" });
+                });
+                row.col(|ui| {
+                    if has_conf {
+                        let c = data.confidence_mean.as_ref().map_or(f64::NAN, |c| c[e]);
+                        ui.label(format!("{c:.4}"));
+                    } else {
+                        ui.weak("–");
+                    }
+                });
+                row.col(|ui| {
+                    match data.confidence_min.as_ref() {
+                        Some(m) => ui.label(format!("{:.3}", m[e])),
+                        None => ui.weak("–"),
+                    };
+                });
+                row.col(|ui| {
+                    if has_labels {
+                        let p = data.policy.as_ref().map_or("", |p| p[e].as_str());
+                        let expert = data.expert.as_ref().is_some_and(|x| x[e]);
+                        ui.label(RichText::new(p).color(if expert {
+                            palette::EXPERT
+                        } else {
+                            palette::OTHER
+                        }));
+                    } else {
+                        ui.weak("–");
+                    }
+                });
+                row.col(|ui| {
+                    if selected {
+                        ui.label(RichText::new("yes").color(palette::SELECTED));
+                    } else {
+                        ui.weak("no");
+                    }
+                });
+                row.col(|ui| {
+                    let current = state.overrides.get(&e).copied();
+                    for (value, text) in [
+                        (None, "auto"),
+                        (Some(true), "include"),
+                        (Some(false), "exclude"),
+                    ] {
+                        if ui.selectable_label(current == value, text).clicked() && current != value
+                        {
+                            out.push(Command::SetOverride(e, value));
+                        }
+                    }
+                });
+                if row.response().clicked() {
+                    out.push(Command::Focus(e));
+                }
+            });
+        });
+}
