@@ -319,3 +319,31 @@ fn bit_rot_that_decodes_is_caught_by_validate() {
     assert!(stdout.contains("FAIL reward"), "{stdout}");
     assert!(stdout.contains("first at row 500"), "{stdout}");
 }
+
+#[test]
+fn a_filter_setting_that_does_not_fit_is_named_with_the_flag_that_helps() {
+    // The library names the setting in its own words; the command line adds the flag.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.json");
+    let sample = common::sample();
+    let run = common::sift(&[
+        "filter",
+        sample.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--statistic",
+        "min",
+    ]);
+    assert_eq!(run.status.code(), Some(1));
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("filter setting 'statistic'") && stderr.contains("needs its own threshold"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("(pass --theta X or --adaptive)"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

@@ -180,8 +180,42 @@ fn bad_selections_and_existing_targets_are_refused_and_leave_nothing() {
         out.to_str().unwrap(),
     ]);
     assert!(!run.status.success());
-    assert!(String::from_utf8_lossy(&run.stderr).contains("already exists"));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("already exists"), "{stderr}");
+    assert!(
+        stderr.contains("(pass --force to replace it)"),
+        "the CLI's hint: {stderr}"
+    );
     assert_eq!(std::fs::read(out.join("keep")).unwrap(), b"mine");
+}
+
+#[test]
+fn an_existing_labels_sidecar_is_refused_before_the_target_is_written() {
+    // The sample has labels, so an export writes `OUT.labels.csv` beside `OUT`: one already
+    // there is refused before `OUT` is written, not after.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("picked.npz");
+    let sidecar = dir.path().join("picked.labels.csv");
+    std::fs::write(&sidecar, b"mine").unwrap();
+    let run = export(&[
+        "--result",
+        sample_result().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("picked.labels.csv: already exists"),
+        "{stderr}"
+    );
+    assert!(!out.exists(), "the target was not written");
+    assert_eq!(std::fs::read(&sidecar).unwrap(), b"mine");
+    assert_eq!(
+        common::listing(dir.path()).len(),
+        1,
+        "nothing else was left"
+    );
 }
 
 #[test]

@@ -58,7 +58,10 @@ impl Mount {
             .status()
             .is_ok_and(|s| s.success());
         if !ok {
-            eprintln!("SKIP: cannot mount a tmpfs at {} (not root?)", at.display());
+            common::skip_ci(&format!(
+                "cannot mount a tmpfs at {} (not root?)",
+                at.display()
+            ));
             return None;
         }
         Some(Mount(at.to_path_buf()))

@@ -3,6 +3,8 @@
 
 mod common;
 
+use std::os::unix::process::CommandExt as _;
+
 use sift::dataset::checks::run_checks;
 use sift::dataset::stats::episode_stats;
 use sift::formats::{self, Overwrite, ReadOptions, WriteOptions};
@@ -201,22 +203,74 @@ fn inspect_json_is_one_object_with_the_documented_fields() {
     assert_eq!(ep["start"], 2250);
 }
 
-#[test]
-fn the_app_opens_the_sample_and_takes_a_screenshot() {
-    // A real window needs a display: Xvfb (scripts/test installs it when it can).
+/// `sift` under a virtual display (scripts/test installs Xvfb when it can), or `None` (the test
+/// skips, or fails under CI) when there is none.
+fn sift_under_xvfb() -> Option<std::process::Command> {
     let has_xvfb = std::process::Command::new("xvfb-run")
         .arg("--help")
         .output()
         .is_ok();
     if !has_xvfb {
-        eprintln!("SKIP: xvfb-run is not installed (apt-get install xvfb libgl1-mesa-dri)");
-        return;
+        common::skip_ci("xvfb-run is not installed (apt-get install xvfb libgl1-mesa-dri)");
+        return None;
     }
+    let mut command = std::process::Command::new("xvfb-run");
+    command
+        .args(["-a", "-s", "-screen 0 1920x1200x24"])
+        .arg(env!("CARGO_BIN_EXE_sift"));
+    Some(command)
+}
+
+#[test]
+fn sift_without_arguments_opens_the_app_on_the_sample() {
+    let Some(mut sift) = sift_under_xvfb() else {
+        return;
+    };
+    // The README's first command, `cargo run --release`, is `sift` with no arguments: the app
+    // on the built-in sample. It must open and keep running (a window drawing frames) until
+    // closed; here it is closed after a few seconds. Its remembered state goes to a temporary
+    // home, not the user's.
+    let home = tempfile::tempdir().unwrap();
+    let mut child = sift
+        .env("HOME", home.path())
+        .env("XDG_DATA_HOME", home.path().join("data"))
+        .env("XDG_CONFIG_HOME", home.path().join("config"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    let mut exited = None;
+    while started.elapsed() < std::time::Duration::from_secs(8) {
+        if let Some(status) = child.try_wait().unwrap() {
+            exited = Some(status);
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // The whole group: xvfb-run, its Xvfb and the app.
+    let group = format!("-{}", child.id());
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", "--", &group])
+        .status();
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        exited.is_none(),
+        "`sift` exited by itself ({exited:?}) instead of showing the app: {stderr}"
+    );
+    assert!(!stderr.contains("error"), "{stderr}");
+}
+
+#[test]
+fn the_app_opens_the_sample_and_takes_a_screenshot() {
+    let Some(mut sift) = sift_under_xvfb() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let png = dir.path().join("app.png");
-    let out = std::process::Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1920x1200x24"])
-        .arg(env!("CARGO_BIN_EXE_sift"))
+    let out = sift
         .args([
             "view",
             "--size",
@@ -451,6 +505,9 @@ fn the_sift_recipe_selects_by_the_min_and_a_lone_statistic_needs_a_theta() {
     ]);
     assert!(!refused.status.success());
     let stderr = String::from_utf8(refused.stderr).unwrap();
-    assert!(stderr.contains("--statistic min needs --theta"), "{stderr}");
+    assert!(
+        stderr.contains("needs its own threshold") && stderr.contains("--theta"),
+        "{stderr}"
+    );
     assert!(!dir.path().join("S.json").exists());
 }

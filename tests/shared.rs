@@ -169,7 +169,10 @@ fn forward_kinematics_matches_the_official_fixture() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/fixtures/trifingerpro_kinematics_data.json");
     let Ok(bytes) = std::fs::read(&path) else {
-        eprintln!("SKIP: {} not found (../shared is absent)", path.display());
+        common::skip_ci(&format!(
+            "{} not found (../shared is absent)",
+            path.display()
+        ));
         return;
     };
     let fixture: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
@@ -284,7 +287,7 @@ fn the_sift_recipe_beats_both_return_baselines_on_push_dev() {
         .iter()
         .map(|r| r.is_expert)
         .collect();
-    let config = sift::filter::FilterConfig::sift_recipe(Task::Push);
+    let config = sift::workspace::Recipe::Sift.config(Task::Push);
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let outcome = sift::filter::run(&ds, &config, &cancel, &mut |_| {}).unwrap();
     let r = &outcome.result;
@@ -309,8 +312,12 @@ fn the_sift_recipe_beats_both_return_baselines_on_push_dev() {
         sift.accuracy()
     );
     assert!(
-        sift.precision() > top10.precision().max(top50.precision()),
-        "precision {} vs {} / {}",
+        sift.precision().unwrap_or(0.0)
+            > top10
+                .precision()
+                .unwrap_or(0.0)
+                .max(top50.precision().unwrap_or(0.0)),
+        "precision {:?} vs {:?} / {:?}",
         sift.precision(),
         top10.precision(),
         top50.precision()

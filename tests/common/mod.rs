@@ -24,9 +24,17 @@ pub fn shared(name: &str) -> Option<PathBuf> {
     if path.exists() {
         Some(path)
     } else {
-        eprintln!("SKIP: {} not found (../shared is absent)", path.display());
+        skip_ci(&format!(
+            "{} not found (../shared is absent)",
+            path.display()
+        ));
         None
     }
+}
+
+/// Skips a test whose prerequisite CI provides (fails it under CI instead).
+pub fn skip_ci(reason: &str) {
+    sift::testing::skip(reason, sift::testing::Prerequisite::CiProvides);
 }
 
 /// Runs the `sift` binary.
@@ -123,7 +131,7 @@ pub fn python() -> Option<PathBuf> {
             return Some(py);
         }
     }
-    eprintln!("SKIP: no Python with zarr<3 and lmdb (run ./scripts/test to set one up)");
+    skip_ci("no Python with zarr<3 and lmdb (run ./scripts/test to set one up)");
     None
 }
 
