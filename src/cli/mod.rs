@@ -84,9 +84,9 @@ pub fn hint(error: &anyhow::Error) -> Option<&'static str> {
         SiftError::Layout { .. } => "name it with --layout v1|rrc22",
         SiftError::FilterSetting { setting, .. } => match *setting {
             "statistic" | "threshold" => "pass --theta X or --adaptive",
-            "seed_rule" => "try another --seed-top",
-            "max_growth" => "--max-growth takes a factor of at least 1",
-            "negatives" => "choose --negatives or --real-negatives",
+            "seed_rule" => "set with --seed-top or --seed-reward-rule",
+            "max_growth" => "set with --max-growth",
+            "negatives" => "set with --negatives or --real-negatives",
             _ => return None,
         },
         _ => return None,
