@@ -456,7 +456,7 @@ fn focus(s: &mut AppState, e: usize) {
 /// threshold so that exports and the summary use exactly what the file says.
 fn apply_stored_selection(s: &mut AppState) {
     if let Some(d) = &s.data
-        && let Some(sel) = &d.stored_selection
+        && let Some(sel) = d.stored_selection()
     {
         for (i, &v) in sel.iter().enumerate() {
             s.overrides.entry(i).or_insert(v);

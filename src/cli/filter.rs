@@ -276,16 +276,20 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         let column = |get: fn(&filter::EpisodeScore) -> f64| -> Vec<f64> {
             result.episodes.iter().map(get).collect()
         };
-        let returns = ws.returns.clone();
+        let (mean, min, p10) = (
+            column(|e| e.confidence),
+            column(|e| e.min),
+            column(|e| e.p10),
+        );
         outln!("with hindsight (the labels choosing the threshold):");
         // The confidence (mean p), the other episode statistics of p, and the return.
         for (name, score) in [
-            ("mean p", column(|e| e.confidence)),
-            ("min p", column(|e| e.min)),
-            ("p10 p", column(|e| e.p10)),
-            ("return", returns),
+            ("mean p", &mean[..]),
+            ("min p", &min[..]),
+            ("p10 p", &p10[..]),
+            ("return", &ws.returns[..]),
         ] {
-            if let Some(q) = RankingQuality::of(&score, expert) {
+            if let Some(q) = RankingQuality::of(score, expert) {
                 outln!(
                     "  {name:<8} ranking AUC {:.3}; best cut {:.4}: {}",
                     q.auc,

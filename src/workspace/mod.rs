@@ -124,8 +124,6 @@ pub struct Workspace {
     pub file_overrides: Overrides,
     /// What the load noticed (shown to the user).
     pub warnings: Vec<String>,
-    /// The stored selection of a result without confidences (a minimal selection file).
-    pub stored_selection: Option<Vec<bool>>,
 }
 
 impl Workspace {
@@ -134,11 +132,6 @@ impl Workspace {
     pub fn open(request: &OpenRequest, stage: &dyn Fn(&str)) -> Result<Self> {
         stage("reading the dataset");
         let ds = formats::read(&request.dataset, &request.read)?;
-        Self::with_dataset(request, ds, stage)
-    }
-
-    /// [`Workspace::open`] on a dataset already read (`request.read` is only recorded).
-    pub fn with_dataset(request: &OpenRequest, ds: Dataset, stage: &dyn Fn(&str)) -> Result<Self> {
         stage("computing episode statistics");
         let stats = episode_stats(&ds);
         let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
@@ -183,7 +176,6 @@ impl Workspace {
             file_selection: None,
             file_overrides: Overrides::new(),
             warnings: Vec::new(),
-            stored_selection: None,
         };
         let result_path = match &request.result {
             ResultChoice::Sidecar => formats::result::existing_result_sidecar(&request.dataset),
@@ -222,7 +214,6 @@ impl Workspace {
                 self.confidence_p10 = None;
                 self.step_probabilities = None;
                 self.filter = None;
-                self.stored_selection = Some(loaded.selected);
             }
         }
         self.refresh_ranking();
@@ -235,8 +226,16 @@ impl Workspace {
         self.statistic = result.statistic;
         self.set_scores(&result.episodes);
         self.step_probabilities = step_probabilities.map(Arc::new);
-        self.stored_selection = None;
         self.filter = Some(result);
+    }
+
+    /// The selection a minimal selection file stores (a file without scores, whose selection
+    /// is all there is): the file's selection while no filter result is loaded.
+    pub fn stored_selection(&self) -> Option<&[bool]> {
+        match self.filter {
+            Some(_) => None,
+            None => self.file_selection.as_deref(),
+        }
     }
 
     /// Takes the episode scores (a result, or a finished filter turn) and what follows.
