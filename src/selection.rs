@@ -359,7 +359,7 @@ impl ScoreAxis {
     /// The axis of a statistic's plots.
     pub fn of(statistic: crate::filter::Statistic) -> Self {
         match statistic {
-            crate::filter::Statistic::Mean => ScoreAxis::Linear,
+            crate::filter::Statistic::Mean | crate::filter::Statistic::Fused => ScoreAxis::Linear,
             crate::filter::Statistic::Min | crate::filter::Statistic::P10 => ScoreAxis::Log10,
         }
     }

@@ -331,8 +331,9 @@ fn a_filter_setting_that_does_not_fit_is_named_with_the_flag_that_helps() {
         sample.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        // The default recipe's threshold is on the min: the mean needs its own.
         "--statistic",
-        "min",
+        "mean",
     ]);
     assert_eq!(run.status.code(), Some(1));
     let stderr = String::from_utf8(run.stderr).unwrap();

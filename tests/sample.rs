@@ -385,7 +385,7 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
         assert!(stdout.contains(&format!("  {name} ")), "{stdout}");
     }
     // And how well the confidence and the return rank the episodes, with the best cut.
-    for name in ["mean p", "min p", "p10 p", "return"] {
+    for name in ["fused", "mean p", "min p", "p10 p", "return"] {
         assert!(
             stdout
                 .lines()
@@ -408,9 +408,26 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     }
     assert_eq!(r["episodes"].as_array().unwrap().len(), 40);
     let ep = &r["episodes"][0];
-    for key in ["index", "confidence", "selected"] {
+    for key in ["index", "confidence", "fused", "uncertainty", "selected"] {
         assert!(ep.get(key).is_some(), "episode lacks {key}");
     }
+    // The default selects the top half by the fused rank, and says how sure it is.
+    assert_eq!(r["statistic"], "fused");
+    for key in [
+        "expert_fraction",
+        "estimated_accuracy",
+        "separation",
+        "leans_on",
+    ] {
+        assert!(
+            r["diagnostics"].get(key).is_some(),
+            "diagnostics lack {key}"
+        );
+    }
+    assert!(
+        stdout.contains("diagnostics (no labels): expert fraction"),
+        "{stdout}"
+    );
     let turn = &r["turns"][0];
     assert_eq!(
         turn["n_selected"].as_u64().unwrap() + turn["left"].as_u64().unwrap(),
@@ -494,14 +511,15 @@ fn the_sift_recipe_selects_by_the_min_and_a_lone_statistic_needs_a_theta() {
         let by_min = e["min"].as_f64().unwrap() >= 0.01;
         assert_eq!(e["selected"].as_bool().unwrap(), by_min, "{e}");
     }
-    // A statistic without its own threshold would cut the min at the mean's 0.96: refused.
+    // A statistic without its own threshold would cut the mean at the default's 0.01 on the
+    // min: refused.
     let refused = common::sift(&[
         "filter",
         sample.to_str().unwrap(),
         "--out",
         dir.path().join("S.json").to_str().unwrap(),
         "--statistic",
-        "min",
+        "mean",
     ]);
     assert!(!refused.status.success());
     let stderr = String::from_utf8(refused.stderr).unwrap();

@@ -323,3 +323,95 @@ fn the_sift_recipe_beats_both_return_baselines_on_push_dev() {
         top50.precision()
     );
 }
+
+/// The default recipe's run on a shared dev set (seed 0), its confusion matrix and the return
+/// baselines' against the labels, and the result.
+fn default_recipe_on(
+    name: &str,
+    task: Task,
+) -> Option<(
+    sift::selection::Confusion,
+    sift::selection::Confusion,
+    sift::selection::Confusion,
+    sift::filter::FilterResult,
+)> {
+    use sift::selection::Confusion;
+    let path = common::shared(name)?;
+    let ds = formats::read(&path, &ReadOptions::default()).unwrap();
+    let labels = formats::read_labels(&formats::labels_sidecar(&path)).unwrap();
+    let expert: Vec<bool> = labels
+        .for_dataset(&ds)
+        .unwrap()
+        .iter()
+        .map(|r| r.is_expert)
+        .collect();
+    let config = sift::workspace::Recipe::default().config(task);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let r = sift::filter::run(&ds, &config, &cancel, &mut |_| {})
+        .unwrap()
+        .result;
+    let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
+    let mask = |indices: &[usize]| {
+        let mut m = vec![false; ds.n_episodes()];
+        for &i in indices {
+            m[i] = true;
+        }
+        m
+    };
+    let ours = Confusion::of(&selected, &expert);
+    let top10 = Confusion::of(&mask(&r.baselines.top10), &expert);
+    let top50 = Confusion::of(&mask(&r.baselines.top50), &expert);
+    eprintln!("{name}: default {ours:?}\ntop10 {top10:?}\ntop50 {top50:?}");
+    Some((ours, top10, top50, r))
+}
+
+/// Every episode has an uncertainty >= 0 and the diagnostics are probabilities.
+fn assert_reports_its_uncertainty(r: &sift::filter::FilterResult) {
+    assert!(
+        r.episodes
+            .iter()
+            .all(|e| e.uncertainty >= 0.0 && e.uncertainty.is_finite())
+    );
+    assert!(
+        r.episodes.iter().any(|e| e.uncertainty > 0.0),
+        "some episode is uncertain"
+    );
+    let d = r.diagnostics.as_ref().unwrap();
+    assert!((0.0..=1.0).contains(&d.expert_fraction), "{d:?}");
+    assert!((0.5..=1.0).contains(&d.estimated_accuracy), "{d:?}");
+}
+
+#[test]
+fn the_default_beats_both_return_baselines_on_push_dev() {
+    // Recorded runs: docs/RESULTS.md (the default on the tuning sets).
+    let Some((ours, top10, top50, r)) = default_recipe_on("push-sim-mixed-dev.zarr", Task::Push)
+    else {
+        return;
+    };
+    let best = top10.accuracy().max(top50.accuracy());
+    assert!(
+        ours.accuracy() >= best + 0.10,
+        "accuracy {} vs baselines {best}",
+        ours.accuracy()
+    );
+    assert_reports_its_uncertainty(&r);
+}
+
+#[test]
+fn the_default_beats_the_top_half_by_return_on_lift_dev() {
+    // Lift is where the return is the better evidence: the default must use it, not lose to it.
+    let Some((ours, top10, top50, r)) = default_recipe_on("lift-sim-mixed-dev.zarr", Task::Lift)
+    else {
+        return;
+    };
+    assert!(
+        ours.accuracy() > top50.accuracy() && ours.accuracy() > top10.accuracy(),
+        "accuracy {} vs top 50 % {} / top 10 % {}",
+        ours.accuracy(),
+        top50.accuracy(),
+        top10.accuracy()
+    );
+    // Not stuck at its seed.
+    assert!(ours.selected() > 2 * top10.selected(), "{ours:?}");
+    assert_reports_its_uncertainty(&r);
+}

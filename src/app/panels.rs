@@ -123,7 +123,11 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         let current = state.data.as_ref().map_or(Statistic::Mean, |d| d.statistic);
         ui.horizontal(|ui| {
             ui.label("on the episode's");
-            for st in Statistic::ALL {
+            let offered = state
+                .data
+                .as_ref()
+                .map_or_else(|| Statistic::ALL.to_vec(), |d| d.statistics());
+            for st in offered {
                 if ui
                     .selectable_label(current == st, st.name())
                     .on_hover_text(format!(
@@ -178,6 +182,14 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     });
     if !has_conf {
         ui.weak("No confidences yet: run the filter or open a result.");
+    }
+    if let Some(d) = state
+        .data
+        .as_ref()
+        .and_then(|d| d.filter.as_ref())
+        .and_then(|f| f.diagnostics.as_ref())
+    {
+        diagnostics_ui(ui, d);
     }
     if let Some(q) = state.data.as_ref().and_then(|d| d.ranking) {
         hindsight_ui(ui, &q, out);
@@ -252,6 +264,49 @@ fn hindsight_ui(ui: &mut Ui, q: &sift::selection::RankingQuality, out: &mut Comm
     });
 }
 
+/// What the run says of itself without labels (RESULT.json's `diagnostics`).
+fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
+    ui.label(RichText::new("Without labels").strong())
+        .on_hover_text(
+            "From the run's two-class mixture fit of the return and the classifier: no labels used",
+        );
+    ui.label(format!(
+        "expert fraction {:.0} %  ·  estimated accuracy {:.0} %",
+        100.0 * d.expert_fraction,
+        100.0 * d.estimated_accuracy
+    ))
+    .on_hover_text(
+        "The fit's mean posterior, and the accuracy it expects of posterior >= 0.5 (the mean of \
+         max(posterior, 1 - posterior)): only as good as the model",
+    );
+    let separations: Vec<String> = d
+        .separation
+        .iter()
+        .map(|s| format!("{} {:.2}", s.view, s.d_prime))
+        .collect();
+    ui.label(format!(
+        "leans on the {} (d' {}) · agreement {:.2}",
+        d.leans_on,
+        separations.join(", "),
+        d.agreement
+    ))
+    .on_hover_text(
+        "d': how far apart the fitted classes lie in each view. Agreement: the rank correlation \
+         of the return and the classifier; near 0 the classifier has drifted from the return",
+    );
+    let mut notes = vec![format!(
+        "{} episode(s) within one uncertainty of theta",
+        d.unstable
+    )];
+    if d.stalled {
+        notes.push("the classifier loop stayed at its seed".into());
+    }
+    if d.drifted {
+        notes.push("the classifier drifted: its first turn was used".into());
+    }
+    ui.weak(notes.join(" · "));
+}
+
 /// The background jobs: filter (with its settings) and export (with its settings).
 pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut Commands) {
     ui.heading("Filter");
@@ -269,6 +324,17 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
             ui.horizontal(|ui| {
                 ui.label("recipe");
                 let task = state.data.as_ref().map(|d| d.task());
+                if ui
+                    .add_enabled(task.is_some(), egui::Button::new("robust"))
+                    .on_hover_text(
+                        "The default: Sift's loop, then the top half by the fused rank of the \
+                         return and the classifier",
+                    )
+                    .clicked()
+                    && let Some(task) = task
+                {
+                    f = f.switch_to(sift::workspace::Recipe::Robust, task);
+                }
                 if ui
                     .add_enabled(task.is_some(), egui::Button::new("paper"))
                     .on_hover_text("Mean p >= 0.96 push / 0.95 lift, synthetic negatives only")
@@ -289,6 +355,11 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     f = f.switch_to(sift::workspace::Recipe::Sift, task);
                 }
             });
+            if f.recipe == sift::workspace::Recipe::Robust {
+                ui.weak(
+                    "the loop below, then the top half by the fused rank of return and classifier",
+                );
+            }
             ui.horizontal(|ui| {
                 let label = ui.label("epochs");
                 ui.add(egui::DragValue::new(&mut f.epochs).range(1..=200))

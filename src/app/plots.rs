@@ -210,6 +210,22 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
             [palette::ALL, palette::SELECTED],
         ),
     };
+    // Error bars: the statistic +- its spread over the classifiers, where the plotted statistic
+    // is the one the spread was measured on (the result's).
+    let bars: Vec<[[f64; 2]; 2]> = match (&data.uncertainty, &data.filter) {
+        (Some(u), Some(f)) if f.statistic == data.statistic => conf
+            .iter()
+            .zip(u)
+            .zip(&data.returns)
+            .filter(|((c, u), _)| c.is_finite() && **u > 0.0)
+            .map(|((&c, &u), &r)| {
+                let lo = axis.to_axis((c - u).max(0.0));
+                let hi = axis.to_axis((c + u).min(1.0));
+                [[lo, r], [hi, r]]
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
     let focus = state.playback.episode;
     let response = Plot::new("scatter")
         .legend(Legend::default().position(egui_plot::Corner::RightBottom))
@@ -220,6 +236,13 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .include_x(x_lo)
         .include_x(x_hi)
         .show(ui, |plot_ui| {
+            for bar in bars {
+                plot_ui.line(
+                    Line::new("± uncertainty", PlotPoints::from(bar.to_vec()))
+                        .color(palette::ALL.gamma_multiply(0.6))
+                        .width(1.0),
+                );
+            }
             for k in 0..2 {
                 plot_ui.points(
                     Points::new(names[k], PlotPoints::from(std::mem::take(&mut groups[k])))

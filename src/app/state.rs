@@ -63,6 +63,10 @@ pub enum SortColumn {
     Confidence,
     /// Minimum p(expert).
     Min,
+    /// The fused rank of return and classifier.
+    Fused,
+    /// The spread of the selection statistic over the classifiers.
+    Uncertainty,
     /// Policy label.
     Label,
     /// Selected.
@@ -212,14 +216,9 @@ pub struct FilterForm {
 }
 
 impl Default for FilterForm {
+    /// The default recipe, as `sift filter` runs it.
     fn default() -> Self {
-        FilterForm {
-            // Suits the 40-episode sample (both recipes stop at its seed there): the paper's
-            // recipe with real negatives at theta 0.5.
-            real_negatives: true,
-            theta: 0.5,
-            ..FilterForm::paper(Task::Push)
-        }
+        FilterForm::of_recipe(Recipe::Robust, Task::Push)
     }
 }
 
@@ -242,11 +241,6 @@ impl FilterForm {
             max_growth: config.max_growth,
             seed: config.seed,
         }
-    }
-
-    /// The paper's recipe for a task.
-    pub fn paper(task: Task) -> Self {
-        FilterForm::of_recipe(Recipe::Paper, task)
     }
 
     /// This form's epochs, turns and seed on another form.
@@ -447,6 +441,8 @@ impl AppState {
                     (f64_key(data.confidence_mean.as_ref(), i), String::new())
                 }
                 SortColumn::Min => (f64_key(data.confidence_min.as_ref(), i), String::new()),
+                SortColumn::Fused => (f64_key(data.confidence_fused.as_ref(), i), String::new()),
+                SortColumn::Uncertainty => (f64_key(data.uncertainty.as_ref(), i), String::new()),
                 SortColumn::Label => (
                     0.0,
                     data.policy

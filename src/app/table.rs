@@ -45,6 +45,8 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .column(Column::exact(60.0))
         .column(Column::exact(80.0))
         .column(Column::exact(60.0))
+        .column(Column::exact(70.0))
+        .column(Column::exact(84.0))
         .column(Column::initial(110.0).at_least(60.0))
         .column(Column::exact(64.0))
         .column(Column::remainder().at_least(120.0))
@@ -63,6 +65,8 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 (SortColumn::Success, "success"),
                 (SortColumn::Confidence, "mean p"),
                 (SortColumn::Min, "min p"),
+                (SortColumn::Fused, "fused"),
+                (SortColumn::Uncertainty, "uncertainty"),
                 (SortColumn::Label, "label"),
                 (SortColumn::Selected, "selected"),
             ];
@@ -101,6 +105,20 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 row.col(|ui| {
                     match data.confidence_min.as_ref() {
                         Some(m) => ui.label(format!("{:.3}", m[e])),
+                        None => ui.weak("–"),
+                    };
+                });
+                row.col(|ui| {
+                    match data.confidence_fused.as_ref() {
+                        Some(p) => ui.label(format!("{:.3}", p[e])),
+                        None => ui.weak("–"),
+                    };
+                });
+                row.col(|ui| {
+                    match data.uncertainty.as_ref() {
+                        Some(u) => ui
+                            .label(format!("{:.3}", u[e]))
+                            .on_hover_text("The spread of the selection statistic over the classifiers that scored the episode"),
                         None => ui.weak("–"),
                     };
                 });

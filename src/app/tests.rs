@@ -455,6 +455,44 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     assert_eq!(app.state.selection, core_view(app));
 }
 
+#[test]
+fn the_default_recipe_shows_its_fused_rank_uncertainty_and_diagnostics() {
+    let mut h = loaded_sample();
+    let mut form = h.state().state.filter_form.clone();
+    assert_eq!(
+        form.recipe,
+        sift::workspace::Recipe::Robust,
+        "the app's default"
+    );
+    form.epochs = 1;
+    form.max_turns = 2;
+    h.state_mut().push(Command::EditFilter(form));
+    h.run_steps(2);
+    h.get_by_label("Run filter").click();
+    h.step();
+    run_until(&mut h, "the filter run", |a| a.filter.is_none());
+    h.run_steps(2);
+    let data = h.state().state.data.as_ref().unwrap();
+    assert_eq!(data.statistic, sift::filter::Statistic::Fused);
+    assert_eq!(
+        data.confidence, data.confidence_fused,
+        "the slider is on the fused rank"
+    );
+    assert!(data.statistics().contains(&sift::filter::Statistic::Fused));
+    let u = data.uncertainty.as_ref().unwrap();
+    assert!(
+        u.iter().all(|&v| v >= 0.0) && u.iter().any(|&v| v > 0.0),
+        "{u:?}"
+    );
+    assert!(data.filter.as_ref().unwrap().diagnostics.is_some());
+    // The diagnostics under the threshold, the columns in the table.
+    h.get_by_label("Without labels");
+    h.get_by_label("uncertainty").click();
+    h.run_steps(2);
+    let app = h.state();
+    assert_eq!(app.state.table.sort, super::state::SortColumn::Uncertainty);
+}
+
 #[cfg(feature = "rerun")]
 #[test]
 fn open_in_rerun_saves_an_rrd_when_no_viewer_is_installed() {

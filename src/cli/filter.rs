@@ -43,6 +43,9 @@ pub enum StatisticArg {
     Min,
     /// The 10th percentile of p(expert) over the episode.
     P10,
+    /// The fused rank of the return and the classifier's mean and min p, a quantile: theta_conf
+    /// 0.5 selects the top half.
+    Fused,
 }
 
 impl From<StatisticArg> for Statistic {
@@ -51,6 +54,7 @@ impl From<StatisticArg> for Statistic {
             StatisticArg::Mean => Statistic::Mean,
             StatisticArg::Min => Statistic::Min,
             StatisticArg::P10 => Statistic::P10,
+            StatisticArg::Fused => Statistic::Fused,
         }
     }
 }
@@ -58,6 +62,13 @@ impl From<StatisticArg> for Statistic {
 /// A named set of settings; the other flags change it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RecipeArg {
+    /// The default, the most robust measured across push and lift from 40 to 240 episodes:
+    /// Sift's classifier loop, then the top half of the episodes by the fused rank of their
+    /// return and the last classifier's mean and min p (the first turn's classifier where the
+    /// last one drifted from the return). Above both return baselines on every tuning set and
+    /// the held-out push set, below the top half by return on the held-out lift set
+    /// (docs/RESULTS.md).
+    Robust,
     /// The paper's: the mean p, theta_conf 0.96 push / 0.95 lift, synthetic negatives only.
     Paper,
     /// Sift's, measured best on the push sets (docs/RESULTS.md): the episode's min p >= 0.01,
@@ -78,10 +89,13 @@ pub struct FilterArgs {
     /// Random seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Start from a named recipe (the flags below change it).
-    #[arg(long, value_enum, default_value = "paper")]
+    /// Start from a named recipe (the flags below change it). The default, robust, fuses the
+    /// classifier with the return (see docs/RESULTS.md for what each recipe measured); paper is
+    /// the paper's exact recipe.
+    #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
-    /// theta_conf (default 0.96 push, 0.95 lift).
+    /// theta_conf (default: the recipe's: robust 0.5 on the fused rank, paper 0.96 push / 0.95
+    /// lift on the mean p, sift 0.01 on the min p).
     #[arg(long)]
     theta: Option<f64>,
     /// Seed positives: the top fraction of episodes by return.
@@ -118,9 +132,13 @@ pub struct FilterArgs {
     /// the other kinds).
     #[arg(long)]
     real_negatives: bool,
-    /// Classifiers per turn (their mean p(expert) is the confidence).
-    #[arg(long, default_value_t = 1)]
-    ensemble: usize,
+    /// Classifiers per turn, per fold (their mean p(expert) is the confidence; default 1).
+    #[arg(long)]
+    ensemble: Option<usize>,
+    /// Cross-fitting folds of episodes: each fold's episodes are scored by a classifier
+    /// trained on the other folds (default: the recipe's; robust 2, paper and sift 1 = none).
+    #[arg(long)]
+    folds: Option<usize>,
     /// Arithmetic of the network's matrix products: bf16 operands with f32 sums on Intel AMX
     /// (f32 where the CPU has none), or f32 throughout.
     #[arg(long, value_enum, default_value_t = super::common::PrecisionArg::Bf16)]
@@ -143,11 +161,36 @@ fn confusion_line(c: &Confusion, name: &str) -> String {
     )
 }
 
+/// The run's label-free account of itself, one line.
+pub fn diagnostics_line(d: &filter::Diagnostics) -> String {
+    let separations: Vec<String> = d
+        .separation
+        .iter()
+        .map(|s| format!("{} {:.2}", s.view, s.d_prime))
+        .collect();
+    format!(
+        "diagnostics (no labels): expert fraction {:.2}, estimated accuracy {:.3}; separation d' {}: leans on the {}; agreement of return and classifier {:.2}{}; mean uncertainty {:.3}, {} episode(s) within one uncertainty of theta",
+        d.expert_fraction,
+        d.estimated_accuracy,
+        separations.join(", "),
+        d.leans_on,
+        d.agreement,
+        match (d.stalled, d.drifted) {
+            (true, _) => "; the classifier loop stayed at its seed",
+            (false, true) => "; the classifier drifted from the return",
+            (false, false) => "",
+        },
+        d.mean_uncertainty,
+        d.unstable
+    )
+}
+
 impl FilterArgs {
     /// The flags as overrides of the recipe.
     fn options(&self) -> FilterOptions {
         FilterOptions {
             recipe: match self.recipe {
+                RecipeArg::Robust => Recipe::Robust,
                 RecipeArg::Paper => Recipe::Paper,
                 RecipeArg::Sift => Recipe::Sift,
             },
@@ -176,7 +219,8 @@ impl FilterArgs {
                 (Some(theta), false) => Some(ThresholdChoice::Fixed(theta)),
                 (None, false) => None,
             },
-            ensemble: Some(self.ensemble),
+            ensemble: self.ensemble,
+            folds: self.folds,
             precision: Some(self.precision.into()),
         }
     }
@@ -240,10 +284,13 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         n_selected,
         ds.n_episodes(),
         result.theta_conf,
-        result.config.statistic.label(),
+        result.statistic.label(),
         result.turns.len(),
         args.output.out.display()
     );
+    if let Some(d) = &result.diagnostics {
+        outln!("{}", diagnostics_line(d));
+    }
     if let Some(expert) = &ws.expert {
         let first = ds.origin().first_episode;
         let as_mask = |indices: &[usize]| {
@@ -276,14 +323,16 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         let column = |get: fn(&filter::EpisodeScore) -> f64| -> Vec<f64> {
             result.episodes.iter().map(get).collect()
         };
-        let (mean, min, p10) = (
+        let (mean, min, p10, fused) = (
             column(|e| e.confidence),
             column(|e| e.min),
             column(|e| e.p10),
+            column(|e| e.statistic(Statistic::Fused)),
         );
         outln!("with hindsight (the labels choosing the threshold):");
         // The confidence (mean p), the other episode statistics of p, and the return.
         for (name, score) in [
+            ("fused", &fused[..]),
             ("mean p", &mean[..]),
             ("min p", &min[..]),
             ("p10 p", &p10[..]),

@@ -220,11 +220,20 @@ pub enum Statistic {
     Min,
     /// The 10th percentile over its steps.
     P10,
+    /// The fusion of the episode's return with the classifier's mean and min p: the quantile
+    /// (0-1) of the sum of their rank scores ([`crate::filter::fusion::fused_quantiles`]);
+    /// 0.5 is the median, so theta 0.5 selects the top half.
+    Fused,
 }
 
 impl Statistic {
     /// Every statistic, in the order menus list them.
-    pub const ALL: [Statistic; 3] = [Statistic::Mean, Statistic::Min, Statistic::P10];
+    pub const ALL: [Statistic; 4] = [
+        Statistic::Fused,
+        Statistic::Mean,
+        Statistic::Min,
+        Statistic::P10,
+    ];
 
     /// The short name used on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -232,6 +241,7 @@ impl Statistic {
             Statistic::Mean => "mean",
             Statistic::Min => "min",
             Statistic::P10 => "p10",
+            Statistic::Fused => "fused",
         }
     }
 
@@ -241,6 +251,7 @@ impl Statistic {
             Statistic::Mean => "mean p(expert)",
             Statistic::Min => "min p(expert)",
             Statistic::P10 => "10th-percentile p(expert)",
+            Statistic::Fused => "fused rank (return + classifier)",
         }
     }
 }
@@ -312,8 +323,21 @@ pub struct FilterConfig {
     /// Maximum number of turns.
     pub max_turns: usize,
     /// Classifiers per turn; the episode confidence averages their p(expert) (paper: 1; the
-    /// positive-unlabelled follow-up: 3).
+    /// positive-unlabelled follow-up: 3). With `folds` > 1, classifiers per fold.
     pub ensemble: usize,
+    /// Cross-fitting by episode: the episodes are dealt (seeded) into this many folds, each
+    /// fold's classifier trains on the positives and negatives of the other folds, and an
+    /// episode's confidence comes from the classifier of its own fold, which never saw it.
+    /// 1: one classifier trains on everything and scores everything (the paper; files written
+    /// before it existed).
+    #[serde(default = "default_folds")]
+    pub folds: usize,
+    /// After the loop, select by the fusion of the return with the last classifier
+    /// ([`Statistic::Fused`] >= 0.5: the top half of the fused ranking; with the first turn's
+    /// classifier where the last one drifted from the return). Files written before it
+    /// existed: no.
+    #[serde(default)]
+    pub final_fusion: bool,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
     /// Arithmetic of the classifier's matrix products (bf16 operands on AMX, f32 sums; results
@@ -348,10 +372,16 @@ impl FilterConfig {
             max_growth: None,
             max_turns: 5,
             ensemble: 1,
+            folds: 1,
+            final_fusion: false,
             seed: 0,
             precision: Precision::Bf16,
         }
     }
+}
+
+fn default_folds() -> usize {
+    1
 }
 
 fn default_low_confidence_fraction() -> f64 {

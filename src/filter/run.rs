@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
+use super::fusion::{Fit, ViewSeparation, fused_quantiles, rank_scores, standardise};
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
 use crate::dataset::stats::episode_stats;
@@ -83,6 +84,15 @@ pub struct EpisodeScore {
     pub min: f64,
     /// 10th percentile over its steps.
     pub p10: f64,
+    /// The fused rank of its return and the classifier's mean and min p, as a quantile in
+    /// (0, 1) ([`Statistic::Fused`]); absent in files written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fused: Option<f64>,
+    /// The spread (population standard deviation) of the selection statistic over the
+    /// classifiers that scored the episode (the folds' and the ensemble's): 0 with one. Files
+    /// written before it existed: 0.
+    #[serde(default)]
+    pub uncertainty: f64,
     /// Whether the final turn selected it.
     pub selected: bool,
 }
@@ -94,6 +104,8 @@ impl EpisodeScore {
             Statistic::Mean => self.confidence,
             Statistic::Min => self.min,
             Statistic::P10 => self.p10,
+            // A result without fused ranks has none to select by (the app does not offer it).
+            Statistic::Fused => self.fused.unwrap_or(0.0),
         }
     }
 }
@@ -130,10 +142,48 @@ pub struct FilterResult {
     pub episodes: Vec<EpisodeScore>,
     /// Return baselines.
     pub baselines: Baselines,
+    /// What the run says of itself without labels (absent in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
     /// Manual include (true) / exclude (false) decisions of an analyst, applied after the
     /// threshold; `selected` above already includes them. Absent when there are none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub overrides: Vec<SelectionEntry>,
+}
+
+/// A run's label-free account of itself, from the mixture fit of the last turn
+/// ([`super::fusion`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// The estimated fraction of expert episodes: the mean posterior of a two-class mixture
+    /// fitted to the rank scores of the return and the classifier ([`super::fusion::Fit`]).
+    pub expert_fraction: f64,
+    /// The accuracy the fitted model expects of `posterior >= 0.5`: the mean of max(posterior,
+    /// 1 - posterior). Label-free; only as good as the model (two classes, a Gaussian each on
+    /// the rank scores of each view).
+    pub estimated_accuracy: f64,
+    /// How far apart the fitted classes lie in each view (d'): the return's against the
+    /// classifier's says which evidence the ranking rests on.
+    pub separation: Vec<ViewSeparation>,
+    /// Which evidence separates more: "return" or "classifier" (the larger d' of the return
+    /// and of the classifier's best view).
+    pub leans_on: String,
+    /// The mean over episodes of `uncertainty`.
+    pub mean_uncertainty: f64,
+    /// Episodes whose selection statistic lies within one `uncertainty` of the threshold:
+    /// those whose selection another of the classifiers could have changed.
+    pub unstable: usize,
+    /// The rank correlation (Pearson's r of the rank scores) of the return and the classifier's
+    /// view: evidence that both track one thing. Near 0, the classifier has found a split the
+    /// return does not share (on the lift sets, a classifier that drifted from the experts).
+    pub agreement: f64,
+    /// Whether the classifier loop stayed at its seed (selected fewer than twice its seed
+    /// episodes).
+    pub stalled: bool,
+    /// Whether the classifier's ranking drifted from the return's (`agreement` below 0.25);
+    /// the default then fuses the return with the first turn's classifier.
+    #[serde(default)]
+    pub drifted: bool,
 }
 
 /// One episode's selection as a file stores it (a file index).
@@ -312,6 +362,8 @@ fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<EpisodeScore> {
                 confidence: mean,
                 min,
                 p10,
+                fused: None,
+                uncertainty: 0.0,
                 selected: false,
             }
         })
@@ -577,6 +629,112 @@ pub fn run(
     crate::nn::on_worker_thread(|| run_on_pool(ds, config, cancel, progress))
 }
 
+/// The views of the mixture fit, in its order (the return first: it names the expert class).
+const VIEWS: [&str; 2] = ["return", "classifier"];
+
+/// The loop stalled when it ends with fewer than this many times its seed episodes selected.
+const STALL_FACTOR: usize = 2;
+
+/// Below this agreement (the correlation of the return's and the classifier's rank scores) the
+/// classifier is taken to have drifted from what the return tracks. The runs measured: 0.35-0.67
+/// where the classifier ranked the experts well, 0.19 and below where it had drifted
+/// (docs/RESULTS.md).
+const MIN_AGREEMENT: f64 = 0.25;
+
+/// The threshold of the fused quantile: the top half.
+const FUSION_THETA: f64 = 0.5;
+
+/// The classifier's view of the episodes for the fit: the mean of the rank scores of the mean
+/// p and of the min p (two summaries of one classifier, so one view: as two, the fit would
+/// count the classifier's evidence twice).
+fn classifier_view(scores: &[EpisodeScore]) -> Vec<f64> {
+    let mean: Vec<f64> = scores.iter().map(|s| s.confidence).collect();
+    let min: Vec<f64> = scores.iter().map(|s| s.min).collect();
+    rank_scores(&mean)
+        .iter()
+        .zip(rank_scores(&min))
+        .map(|(a, b)| (a + b) / 2.0)
+        .collect()
+}
+
+/// The classifier's view for the diagnostics' mixture fit: the mean of the standardised logits
+/// of the mean p and the min p (on their own scales, where the gap between the classes shows).
+fn classifier_fit_view(scores: &[EpisodeScore]) -> Vec<f64> {
+    let logit = |p: f64| {
+        let p = p.clamp(1e-6, 1.0 - 1e-6);
+        (p / (1.0 - p)).ln()
+    };
+    let mean: Vec<f64> = scores.iter().map(|s| logit(s.confidence)).collect();
+    let min: Vec<f64> = scores.iter().map(|s| logit(s.min)).collect();
+    standardise(&mean)
+        .iter()
+        .zip(standardise(&min))
+        .map(|(a, b)| (a + b) / 2.0)
+        .collect()
+}
+
+/// Sets each episode's fused rank from the return and its classifier scores.
+fn set_fused(scores: &mut [EpisodeScore], returns: &[f64]) {
+    let fused = fused_quantiles(returns, &classifier_view(scores));
+    for (s, q) in scores.iter_mut().zip(fused) {
+        s.fused = Some(q);
+    }
+}
+
+/// Each episode's uncertainty: the spread of `statistic` over the classifiers' own scores
+/// (for the fused rank: the fusion of the return with each classifier's view); 0 with one
+/// classifier.
+fn set_uncertainty(
+    scores: &mut [EpisodeScore],
+    member_scores: &[Vec<EpisodeScore>],
+    returns: &[f64],
+    statistic: Statistic,
+) {
+    let per_model: Vec<Vec<f64>> = member_scores
+        .iter()
+        .map(|m| match statistic {
+            Statistic::Fused => fused_quantiles(returns, &classifier_view(m)),
+            _ => m.iter().map(|s| s.statistic(statistic)).collect(),
+        })
+        .collect();
+    let mut values = Vec::with_capacity(per_model.len());
+    for (e, s) in scores.iter_mut().enumerate() {
+        values.clear();
+        values.extend(per_model.iter().map(|m| m[e]));
+        s.uncertainty = spread(&values);
+    }
+}
+
+/// Deals the episodes into `folds` folds: a seeded shuffle, then round-robin, so the folds
+/// differ in size by at most one.
+fn deal_folds(n_episodes: usize, folds: usize, seed: u64) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..n_episodes).collect();
+    // A stream of its own, apart from the classifiers' seeds.
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_F01D));
+    let mut fold = vec![0; n_episodes];
+    for (i, &e) in order.iter().enumerate() {
+        fold[e] = i % folds.max(1);
+    }
+    fold
+}
+
+/// The transitions (row indices) of `episodes`.
+fn rows_of(ds: &Dataset, episodes: impl Iterator<Item = usize>) -> Vec<u32> {
+    episodes
+        .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
+        .collect()
+}
+
+/// The population standard deviation of `values` (0 for fewer than two).
+fn spread(values: &[f64]) -> f64 {
+    if values.len() < 2 {
+        return 0.0;
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n).sqrt()
+}
+
 fn run_on_pool(
     ds: &Dataset,
     config: &FilterConfig,
@@ -605,80 +763,125 @@ fn run_on_pool(
             message: "every kind of negative has weight zero".into(),
         });
     }
+    let n_episodes = ds.n_episodes();
+    let folds = config.folds.clamp(1, n_episodes.max(1));
+    let fold = deal_folds(n_episodes, folds, config.seed);
     let mut turns = Vec::new();
     let mut scores: Vec<EpisodeScore> = Vec::new();
     let mut step_p = Vec::new();
+    let mut fit = Fit::new(&[&returns]);
+    // Each classifier's own episode scores, of the previous turn and of this one: the spread
+    // of an episode's statistic over them is its uncertainty. Two turns, not one: with one
+    // classifier a turn there would be no spread, and the last two turns' classifiers (trained
+    // on the same positives once the loop settles, with other seeds) are what the verdict
+    // rests on.
+    let mut previous_models: Vec<Vec<EpisodeScore>> = Vec::new();
+    let mut recent_models: Vec<Vec<EpisodeScore>> = Vec::new();
+    // The first turn's scores: its classifier learnt the seed and nothing the loop let in.
+    let mut first_turn: Option<(Vec<EpisodeScore>, Vec<bool>)> = None;
+    // Set when the first turn settled and the next one only measures the spread: its scores
+    // and per-step p.
+    let mut spread_only: Option<(Vec<EpisodeScore>, Vec<f32>)> = None;
     for turn in 0..config.max_turns.max(1) {
         progress(Progress::Turn {
             turn,
             n_positive: positives.len(),
         });
         let is_positive: Vec<bool> = {
-            let mut v = vec![false; ds.n_episodes()];
+            let mut v = vec![false; n_episodes];
             for &e in &positives {
                 v[e] = true;
             }
             v
         };
         // The least confident episodes of the previous turn (lowest returns at turn 0), never
-        // a positive one.
-        // Ranked by the mean whatever the selection statistic: the bottom of a minimum is a
-        // crowd of near-zero values whose order is noise.
+        // a positive one. Ranked by the mean when the statistic is one of p's: the bottom of a
+        // minimum is a crowd of near-zero values whose order is noise. By the fused rank when
+        // it selects: it weighs the return too.
         let ranking: Vec<f64> = if scores.is_empty() {
             returns.clone()
+        } else if config.statistic == Statistic::Fused {
+            scores
+                .iter()
+                .map(|s| s.statistic(Statistic::Fused))
+                .collect()
         } else {
             scores.iter().map(|s| s.confidence).collect()
         };
-        let n_neg = (ds.n_episodes() as f64 * config.low_confidence_fraction).floor() as usize;
-        let mut by_rank: Vec<usize> = (0..ds.n_episodes()).collect();
+        let n_neg = (n_episodes as f64 * config.low_confidence_fraction).floor() as usize;
+        let mut by_rank: Vec<usize> = (0..n_episodes).collect();
         by_rank.sort_by(|&a, &b| ranking[a].total_cmp(&ranking[b]).then(a.cmp(&b)));
-        let neg_rows: Vec<u32> = by_rank
+        // In rank order (the order their rows are drawn from).
+        let negatives: Vec<usize> = by_rank
             .into_iter()
             .filter(|&e| !is_positive[e])
             .take(n_neg)
-            .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
             .collect();
-        let pos_rows: Vec<u32> = positives
-            .iter()
-            .flat_map(|&e| ds.episodes()[e].rows().map(|r| r as u32))
-            .collect();
-        let other_rows: Vec<u32> = (0..ds.n_episodes())
-            .filter(|&e| !is_positive[e])
-            .flat_map(|e| ds.episodes()[e].rows().map(|r| r as u32))
-            .collect();
-        let mut p_sum = vec![0.0f32; ds.n_transitions()];
-        let mut last_loss = 0.0;
         let members = config.ensemble.max(1);
-        for member in 0..members {
-            let member_seed = config
-                .seed
-                .wrapping_mul(1_000_003)
-                .wrapping_add(turn as u64)
-                .wrapping_mul(31)
-                .wrapping_add(member as u64);
-            let (p, loss) = train_member(
-                ds,
-                config,
-                &Sampler {
-                    pos_rows: &pos_rows,
-                    other_rows: &other_rows,
-                    neg_rows: &neg_rows,
-                    low: &low,
-                    high: &high,
-                    mix,
-                },
-                member_seed,
-                turn,
-                cancel,
-                progress,
-            )?;
-            last_loss = loss;
-            for (s, v) in p_sum.iter_mut().zip(&p) {
-                *s += v / members as f32;
+        // Per fold: the mean p of its members (the confidences of its episodes), and every
+        // member's p (the spread).
+        let mut fold_p: Vec<Vec<f32>> = Vec::with_capacity(folds);
+        let mut member_p: Vec<Vec<f32>> = Vec::with_capacity(folds * members);
+        let mut last_loss = 0.0;
+        for f in 0..folds {
+            let trains_on = |e: usize| folds == 1 || fold[e] != f;
+            let mut pos_rows = rows_of(ds, positives.iter().copied().filter(|&e| trains_on(e)));
+            if pos_rows.is_empty() {
+                // Every positive lies in this fold (a seed of one episode): train on them.
+                pos_rows = rows_of(ds, positives.iter().copied());
             }
+            let neg_rows = rows_of(ds, negatives.iter().copied().filter(|&e| trains_on(e)));
+            let other_rows = rows_of(
+                ds,
+                (0..n_episodes).filter(|&e| !is_positive[e] && trains_on(e)),
+            );
+            let mut p_sum = vec![0.0f32; ds.n_transitions()];
+            for member in 0..members {
+                let member_seed = config
+                    .seed
+                    .wrapping_mul(1_000_003)
+                    .wrapping_add(turn as u64)
+                    .wrapping_mul(31)
+                    .wrapping_add((f * members + member) as u64);
+                let (p, loss) = train_member(
+                    ds,
+                    config,
+                    &Sampler {
+                        pos_rows: &pos_rows,
+                        other_rows: &other_rows,
+                        neg_rows: &neg_rows,
+                        low: &low,
+                        high: &high,
+                        mix,
+                    },
+                    member_seed,
+                    turn,
+                    cancel,
+                    progress,
+                )?;
+                last_loss = loss;
+                for (s, v) in p_sum.iter_mut().zip(&p) {
+                    *s += v / members as f32;
+                }
+                if folds * members > 1 {
+                    member_p.push(p);
+                }
+            }
+            fold_p.push(p_sum);
         }
-        scores = episode_scores(ds, &p_sum);
-        step_p = p_sum;
+        // Each episode's per-step p from its own fold's classifier (with one fold, the only one).
+        step_p = if folds == 1 {
+            fold_p.pop().unwrap_or_default()
+        } else {
+            let mut p = vec![0.0f32; ds.n_transitions()];
+            for (e, ep) in ds.episodes().iter().enumerate() {
+                p[ep.rows()].copy_from_slice(&fold_p[fold[e]][ep.rows()]);
+            }
+            p
+        };
+        scores = episode_scores(ds, &step_p);
+        set_fused(&mut scores, &returns);
+        fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
         let statistic: Vec<f64> = scores
             .iter()
             .map(|s| s.statistic(config.statistic))
@@ -686,12 +889,33 @@ fn run_on_pool(
         if let Threshold::Adaptive { cap } = config.threshold {
             theta = adaptive_threshold(&statistic, cap);
         }
+        let this_turn: Vec<Vec<EpisodeScore>> = if member_p.is_empty() {
+            vec![scores.clone()]
+        } else {
+            member_p.iter().map(|p| episode_scores(ds, p)).collect()
+        };
+        recent_models = std::mem::take(&mut previous_models);
+        recent_models.extend(this_turn.iter().cloned());
+        previous_models = this_turn;
+        if let Some((first, first_p)) = spread_only.take() {
+            // This turn only measured the spread: the verdict stays the settled first turn's.
+            scores = first;
+            step_p = first_p;
+            fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
+            set_uncertainty(&mut scores, &recent_models, &returns, config.statistic);
+            if let Some(first) = &mut first_turn {
+                first.0.clone_from(&scores);
+            }
+            break;
+        }
+        set_uncertainty(&mut scores, &recent_models, &returns, config.statistic);
+        if first_turn.is_none() {
+            first_turn = Some((scores.clone(), is_positive.clone()));
+        }
         for (s, &v) in scores.iter_mut().zip(&statistic) {
             s.selected = v >= theta;
         }
-        let selected: Vec<usize> = (0..ds.n_episodes())
-            .filter(|&e| scores[e].selected)
-            .collect();
+        let selected: Vec<usize> = (0..n_episodes).filter(|&e| scores[e].selected).collect();
         let kept = selected.iter().filter(|&&e| is_positive[e]).count();
         let (entered, left) = (selected.len() - kept, positives.len() - kept);
         progress(Progress::TurnDone {
@@ -711,7 +935,15 @@ fn run_on_pool(
         });
         // Membership is recomputed from scratch each turn; stop when it settles. A turn that
         // selects nothing ends the run too.
-        if selected == positives || selected.is_empty() {
+        let settled = selected == positives;
+        if settled && turn == 0 && config.final_fusion && recent_models.len() < 2 {
+            // With the fusion at the end, a run that settles at once trains one more
+            // classifier (another seed, the same positives) to measure the first against;
+            // the first turn's verdict stands.
+            spread_only = Some((scores.clone(), std::mem::take(&mut step_p)));
+            continue;
+        }
+        if settled || selected.is_empty() {
             break;
         }
         positives = match config.max_growth {
@@ -719,7 +951,35 @@ fn run_on_pool(
             None => selected,
         };
     }
+    // The loop stayed at its seed when its classifier found nothing like the seed beyond it
+    // (the diagnostics say so).
+    let n_seed = turns.first().map_or(0, |t: &TurnSummary| t.n_positive);
+    let n_selected = scores.iter().filter(|s| s.selected).count();
+    let mut statistic = config.statistic;
+    let stalled = n_selected < STALL_FACTOR * n_seed;
+    let agreement = correlation(&rank_scores(&returns), &classifier_view(&scores));
+    // The loop drifted: the classifier's ranking shares next to nothing with the return's
+    // (on the lift sets, a classifier that self-trained onto weak episodes). Then the first
+    // turn's classifier, which learnt the seed alone, is fused with the return instead.
+    let drifted = agreement < MIN_AGREEMENT;
+    if config.final_fusion && statistic != Statistic::Fused {
+        if drifted && let Some((first, _seed)) = first_turn.take() {
+            recent_models = vec![first.clone()];
+            scores = first;
+            set_fused(&mut scores, &returns);
+            fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
+        }
+        statistic = Statistic::Fused;
+        theta = FUSION_THETA;
+        set_uncertainty(&mut scores, &recent_models, &returns, statistic);
+        for s in &mut scores {
+            s.selected = s.statistic(statistic) >= theta;
+        }
+    }
     let first = ds.origin().first_episode;
+    let mut diagnostics = diagnostics(&fit, &scores, &returns, theta, statistic);
+    diagnostics.stalled = stalled;
+    diagnostics.drifted = drifted;
     let episodes = scores;
     let offset = |v: Vec<usize>| v.into_iter().map(|e| e + first).collect();
     let result = FilterResult {
@@ -728,19 +988,71 @@ fn run_on_pool(
         config: config.clone(),
         seed: config.seed,
         theta_conf: theta,
-        statistic: config.statistic,
+        statistic,
         turns,
         episodes,
         baselines: Baselines {
             top10: offset(top_fraction(&returns, 0.10)),
             top50: offset(top_fraction(&returns, 0.50)),
         },
+        diagnostics: Some(diagnostics),
         overrides: Vec::new(),
     };
     Ok(FilterOutcome {
         result,
         step_probabilities: step_p,
     })
+}
+
+/// The last turn's label-free account: the fit's expert fraction, its expected accuracy, the
+/// views' separations, and how many episodes the classifiers disagree on.
+/// Pearson's correlation of two columns (0 when either is constant).
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().max(1) as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        ab += (x - ma) * (y - mb);
+        aa += (x - ma) * (x - ma);
+        bb += (y - mb) * (y - mb);
+    }
+    if aa > 0.0 && bb > 0.0 {
+        ab / (aa * bb).sqrt()
+    } else {
+        0.0
+    }
+}
+
+fn diagnostics(
+    fit: &Fit,
+    scores: &[EpisodeScore],
+    returns: &[f64],
+    theta: f64,
+    statistic: Statistic,
+) -> Diagnostics {
+    let separation = fit.separations(&VIEWS);
+    let d = |view: usize| separation.get(view).map_or(0.0, |s| s.d_prime);
+    let leans_on = if d(0) >= d(1) { "return" } else { "classifier" };
+    let n = scores.len().max(1) as f64;
+    // An episode is unstable when one spread either side of its statistic crosses theta.
+    let unstable = scores
+        .iter()
+        .filter(|s| {
+            let v = s.statistic(statistic);
+            s.uncertainty > 0.0 && (v - s.uncertainty < theta) && (v + s.uncertainty >= theta)
+        })
+        .count();
+    Diagnostics {
+        expert_fraction: fit.expert_fraction(),
+        estimated_accuracy: fit.estimated_accuracy(),
+        separation,
+        leans_on: leans_on.to_string(),
+        mean_uncertainty: scores.iter().map(|s| s.uncertainty).sum::<f64>() / n,
+        unstable,
+        agreement: correlation(&rank_scores(returns), &classifier_view(scores)),
+        stalled: false,
+        drifted: false,
+    }
 }
 
 #[cfg(test)]
@@ -933,6 +1245,83 @@ mod tests {
                 .map(|e| (e.confidence * 1000.0).round() / 1000.0)
                 .collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn the_final_fusion_selects_the_top_half_of_the_fused_ranking_with_its_uncertainty() {
+        let (ds, expert) = by_construction();
+        let config = FilterConfig {
+            statistic: Statistic::Min,
+            threshold: Threshold::Fixed { theta: 0.05 },
+            max_growth: Some(2.0),
+            final_fusion: true,
+            ..small_config()
+        };
+        let r = run(&ds, &config, &AtomicBool::new(false), &mut |_| {})
+            .unwrap()
+            .result;
+        assert_eq!(r.statistic, Statistic::Fused);
+        assert_eq!(r.theta_conf, 0.5);
+        for e in &r.episodes {
+            let p = e.fused.unwrap();
+            assert!((0.0..=1.0).contains(&p), "{e:?}");
+            assert_eq!(e.selected, p >= 0.5, "{e:?}");
+            assert!(e.uncertainty >= 0.0 && e.uncertainty.is_finite(), "{e:?}");
+        }
+        // At least two classifiers scored every episode (a second turn's, or one trained only
+        // for the spread when the first turn settled).
+        assert!(
+            r.episodes.iter().any(|e| e.uncertainty > 0.0),
+            "{:?}",
+            r.turns
+        );
+        // The top half: every expert (14 of 40) and the six weak episodes ranked next.
+        let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
+        assert_eq!(selected.iter().filter(|&&s| s).count(), 20);
+        for (e, (&s, &x)) in selected.iter().zip(&expert).enumerate() {
+            assert!(s || !x, "expert {e} left out: {selected:?}");
+        }
+        let d = r.diagnostics.unwrap();
+        assert!((d.expert_fraction - 14.0 / 40.0).abs() < 0.15, "{d:?}");
+        assert!(
+            d.estimated_accuracy >= 0.5 && d.estimated_accuracy <= 1.0,
+            "{d:?}"
+        );
+        assert_eq!(d.separation.len(), 2);
+        assert!(!d.stalled, "{d:?}");
+    }
+
+    #[test]
+    fn a_run_without_the_fusion_keeps_its_statistic_and_still_has_diagnostics() {
+        let (ds, _) = by_construction();
+        let r = run(&ds, &small_config(), &AtomicBool::new(false), &mut |_| {})
+            .unwrap()
+            .result;
+        assert_eq!(r.statistic, Statistic::Mean);
+        assert!(r.diagnostics.is_some());
+        // One classifier a turn: its spread is over the last two turns' classifiers.
+        if r.turns.len() >= 2 {
+            assert!(r.episodes.iter().any(|e| e.uncertainty > 0.0));
+        }
+        for e in &r.episodes {
+            assert_eq!(e.selected, e.confidence >= 0.5, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn folds_score_each_episode_with_a_classifier_that_never_saw_it() {
+        let fold = deal_folds(40, 2, 7);
+        assert_eq!(fold.iter().filter(|&&f| f == 0).count(), 20);
+        assert_eq!(deal_folds(40, 2, 7), fold, "seeded");
+        let (ds, _) = by_construction();
+        let config = FilterConfig {
+            folds: 2,
+            max_turns: 2,
+            ..small_config()
+        };
+        let outcome = run(&ds, &config, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        assert_eq!(outcome.step_probabilities.len(), ds.n_transitions());
+        assert!(outcome.result.episodes.iter().any(|e| e.uncertainty > 0.0));
     }
 
     #[test]

@@ -109,6 +109,11 @@ pub struct Workspace {
     pub confidence_min: Option<Vec<f64>>,
     /// 10th percentile.
     pub confidence_p10: Option<Vec<f64>>,
+    /// p(expert | return, classifier) per episode (results that have it).
+    pub confidence_fused: Option<Vec<f64>>,
+    /// The spread of the selection statistic over the classifiers that scored each episode
+    /// (filter results only; 0 where one classifier did).
+    pub uncertainty: Option<Vec<f64>>,
     /// How well the confidence ranks the labelled experts (when both exist), with the best
     /// threshold in hindsight. Follows `confidence` (see [`Workspace::refresh_ranking`]).
     pub ranking: Option<RankingQuality>,
@@ -169,6 +174,8 @@ impl Workspace {
             confidence_mean: None,
             confidence_min: None,
             confidence_p10: None,
+            confidence_fused: None,
+            uncertainty: None,
             ranking: None,
             step_probabilities: None,
             filter: None,
@@ -212,6 +219,8 @@ impl Workspace {
                 self.confidence_mean = None;
                 self.confidence_min = None;
                 self.confidence_p10 = None;
+                self.confidence_fused = None;
+                self.uncertainty = None;
                 self.step_probabilities = None;
                 self.filter = None;
             }
@@ -253,7 +262,21 @@ impl Workspace {
         self.confidence_mean = Some(column(|e| e.confidence));
         self.confidence_min = Some(column(|e| e.min));
         self.confidence_p10 = Some(column(|e| e.p10));
+        self.confidence_fused = episodes
+            .iter()
+            .all(|e| e.fused.is_some())
+            .then(|| column(|e| e.fused.unwrap_or(f64::NAN)));
+        self.uncertainty = Some(column(|e| e.uncertainty));
         self.set_statistic(self.statistic);
+    }
+
+    /// The statistics this workspace's scores offer (the posterior only where the result has
+    /// it), in menu order.
+    pub fn statistics(&self) -> Vec<Statistic> {
+        Statistic::ALL
+            .into_iter()
+            .filter(|&s| s != Statistic::Fused || self.confidence_fused.is_some())
+            .collect()
     }
 
     /// Makes `statistic` the score theta_conf applies to (when the result has scores).
@@ -263,6 +286,7 @@ impl Workspace {
             Statistic::Mean => &self.confidence_mean,
             Statistic::Min => &self.confidence_min,
             Statistic::P10 => &self.confidence_p10,
+            Statistic::Fused => &self.confidence_fused,
         };
         if column.is_some() {
             self.confidence = column.clone();

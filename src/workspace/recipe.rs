@@ -14,9 +14,18 @@ use crate::nn::Precision;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Recipe {
+    /// The default, the most robust measured across push and lift from 40 to 240 episodes
+    /// (docs/RESULTS.md): Sift's classifier loop (min p >= 0.01, real negatives, growth cap
+    /// x2), then the top half of the episodes by the fused rank of their return and the last
+    /// classifier's mean and min p ([`Statistic::Fused`] >= 0.5; the first turn's classifier
+    /// where the last one drifted from the return). The return carries lift, where the
+    /// per-step classifier cannot tell the checkpoints apart; the classifier carries push,
+    /// where experts fail and weak checkpoints succeed. Below the top half by return where the
+    /// return alone is nearly perfect (the held-out lift set, docs/RESULTS.md).
+    #[default]
+    Robust,
     /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
     /// only ([`FilterConfig::for_task`]).
-    #[default]
     Paper,
     /// Sift's, the best measured on the push sets (docs/RESULTS.md): an episode is selected when
     /// the minimum over its steps of p(expert) reaches 0.01, the classifier also trains against
@@ -27,11 +36,12 @@ pub enum Recipe {
 
 impl Recipe {
     /// Every recipe, in the order menus list them.
-    pub const ALL: [Recipe; 2] = [Recipe::Paper, Recipe::Sift];
+    pub const ALL: [Recipe; 3] = [Recipe::Robust, Recipe::Paper, Recipe::Sift];
 
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
         match self {
+            Recipe::Robust => "robust",
             Recipe::Paper => "paper",
             Recipe::Sift => "sift",
         }
@@ -42,6 +52,13 @@ impl Recipe {
         let mut config = FilterConfig::for_task(task);
         match self {
             Recipe::Paper => {}
+            Recipe::Robust => {
+                config.statistic = Statistic::Min;
+                config.threshold = Threshold::Fixed { theta: 0.01 };
+                config.negatives.low_confidence_transition = REAL_NEGATIVE_WEIGHT;
+                config.max_growth = Some(2.0);
+                config.final_fusion = true;
+            }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
                 config.threshold = Threshold::Fixed { theta: 0.01 };
@@ -105,8 +122,10 @@ pub struct FilterOptions {
     pub statistic: Option<Statistic>,
     /// The threshold rule.
     pub threshold: Option<ThresholdChoice>,
-    /// Classifiers per turn.
+    /// Classifiers per turn (per fold).
     pub ensemble: Option<usize>,
+    /// Cross-fitting folds of episodes (1: none).
+    pub folds: Option<usize>,
     /// Arithmetic of the matrix products.
     pub precision: Option<Precision>,
 }
@@ -201,6 +220,12 @@ impl FilterOptions {
         if let Some(n) = self.ensemble {
             config.ensemble = n;
         }
+        if let Some(folds) = self.folds {
+            if folds == 0 {
+                return Err(setting("folds", "0 folds: at least 1".into()));
+            }
+            config.folds = folds;
+        }
         if let Some(p) = self.precision {
             config.precision = p;
         }
@@ -258,7 +283,7 @@ mod tests {
     #[test]
     fn another_statistic_needs_its_own_threshold() {
         let options = FilterOptions {
-            statistic: Some(Statistic::Min),
+            statistic: Some(Statistic::Mean),
             ..FilterOptions::default()
         };
         let err = options.config(Task::Push).unwrap_err();
@@ -282,7 +307,7 @@ mod tests {
         };
         assert_eq!(
             with_theta.config(Task::Push).unwrap().statistic,
-            Statistic::Min
+            Statistic::Mean
         );
     }
 

@@ -1,0 +1,378 @@
+//! The episode-level second stage: the fusion of several per-episode scores ("views": the
+//! return, the classifier's mean and min p), without labels.
+//!
+//! - [`fused_quantiles`] is what the default recipe selects by: the sum of each view's rank
+//!   scores (`ln(q / (1 - q))` of the mid-rank quantile `q`, so every view has the same scale
+//!   whatever its units, and one outlier cannot stretch it), as a quantile; the top half is
+//!   selected. Equal weights: measured more stable on 40-120 episodes than any fitted weighting
+//!   (docs/RESULTS.md).
+//! - [`Fit`] is what the run says of itself (RESULT.json's `diagnostics`): a two-class mixture
+//!   with one Gaussian per view and class (naive Bayes: the views taken as independent given
+//!   the class), fitted by EM to the standardised views. The component with the higher mean
+//!   return is the expert one. It gives each episode's posterior p(expert | views), the
+//!   estimated expert fraction (the mean posterior), each view's separation d' =
+//!   (mean_expert - mean_other) / pooled sd, and the accuracy the model expects of
+//!   `posterior >= 0.5` (the mean of max(posterior, 1 - posterior)): label-free, and only as
+//!   good as the model (two classes, one Gaussian each per view).
+//!
+//! Every step is deterministic (no randomness; ties by index).
+
+use serde::{Deserialize, Serialize};
+
+/// EM iterations (the fit settles in a few dozen on the data measured; a fixed count keeps the
+/// result deterministic and cheap: each is O(episodes x views)).
+const EM_ITERATIONS: usize = 200;
+/// Smallest variance of a component in a view (the standardised views have variance 1): keeps
+/// a component from collapsing onto a few equal values.
+const MIN_VARIANCE: f64 = 0.01;
+/// The mixture weight of either class stays inside [FLOOR, 1 - FLOOR].
+const WEIGHT_FLOOR: f64 = 0.02;
+
+/// The fitted mixture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    /// p(expert | views) of each episode, in the order of the views' values.
+    pub posterior: Vec<f64>,
+    /// The mixture weight of the expert class.
+    pub weight: f64,
+    /// Per view: the expert class's mean and variance, then the other class's, on the
+    /// standardised view.
+    params: Vec<[f64; 4]>,
+}
+
+/// One view's separation, for the diagnostics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewSeparation {
+    /// What the view is ("return", "mean p", "min p").
+    pub view: String,
+    /// (mean_expert - mean_other) / sqrt((var_expert + var_other) / 2) on the standardised view.
+    pub d_prime: f64,
+}
+
+/// `ln(q / (1 - q))` of each value's mid-rank quantile `q = (rank + 0.5) / n` (equal values
+/// share their mean rank): a monotone map of the ranks onto the real line.
+pub fn rank_scores(values: &[f64]) -> Vec<f64> {
+    let n = values.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
+    let mut out = vec![0.0; n];
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n && values[order[j]].total_cmp(&values[order[i]]).is_eq() {
+            j += 1;
+        }
+        // Ranks i..j share their mean, (i + j - 1) / 2.
+        let q = ((i + j - 1) as f64 / 2.0 + 0.5) / n as f64;
+        let score = (q / (1.0 - q)).ln();
+        for &e in &order[i..j] {
+            out[e] = score;
+        }
+        i = j;
+    }
+    out
+}
+
+/// The fusion the default selects by: each episode's quantile in (0, 1) (mid-rank, ties
+/// shared) of the sum of the return's rank scores and `classifier` (already on the rank-score
+/// scale), so 0.5 is the median and theta 0.5 keeps the top half. The two views weigh the
+/// same: a fitted weighting (the mixture's) measured less stable on 40-120 episodes
+/// (docs/RESULTS.md).
+pub fn fused_quantiles(returns: &[f64], classifier: &[f64]) -> Vec<f64> {
+    let sum: Vec<f64> = rank_scores(returns)
+        .iter()
+        .zip(classifier)
+        .map(|(a, b)| a + b)
+        .collect();
+    let n = sum.len().max(1) as f64;
+    // The rank scores are ln(q / (1 - q)) of the quantiles: invert.
+    rank_scores(&sum)
+        .into_iter()
+        .map(|z| {
+            let q = 1.0 / (1.0 + (-z).exp());
+            // Exactly the mid-rank quantile, without the rounding of the round trip.
+            ((q * n - 0.5).round() + 0.5) / n
+        })
+        .collect()
+}
+
+/// `(x - mean) / sd` of each value (all 0 for a constant view): the mixture is fitted on the
+/// views' own scales, so the gaps between the classes stay (ranks would spread them evenly).
+pub fn standardise(values: &[f64]) -> Vec<f64> {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let sd = (values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n).sqrt();
+    values
+        .iter()
+        .map(|v| if sd > 0.0 { (v - mean) / sd } else { 0.0 })
+        .collect()
+}
+
+fn log_density(x: f64, mean: f64, var: f64) -> f64 {
+    -0.5 * (var.ln() + (x - mean) * (x - mean) / var)
+}
+
+impl Fit {
+    /// Fits the mixture to `views` (each one value per episode, higher = more expert-like; at
+    /// least one view, all of the same length). The first view names the expert class: the
+    /// component with its higher mean. Starts from the top half by the first view.
+    pub fn new(views: &[&[f64]]) -> Fit {
+        Fit::with_known(views, &[])
+    }
+
+    /// As [`Fit::new`], with some episodes known to be experts (`known[e]`; shorter or empty:
+    /// none): their posterior is 1, they shape the expert class of the first view, and their
+    /// values in the other views are taken as missing.
+    fn with_known(views: &[&[f64]], known: &[bool]) -> Fit {
+        let n = views.first().map_or(0, |v| v.len());
+        let is_known = |e: usize| known.get(e).copied().unwrap_or(false);
+        let scores: Vec<Vec<f64>> = views.iter().map(|v| standardise(v)).collect();
+        let mut posterior: Vec<f64> = (0..n)
+            .map(|e| {
+                if is_known(e) || scores.first().is_some_and(|s| s[e] > 0.0) {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut fit = Fit {
+            posterior: Vec::new(),
+            weight: 0.5,
+            params: vec![[0.0, 1.0, 0.0, 1.0]; scores.len()],
+        };
+        if n < 2 {
+            fit.posterior = vec![1.0; n];
+            fit.weight = 1.0;
+            return fit;
+        }
+        let observed: Vec<bool> = (0..n).map(|e| !is_known(e)).collect();
+        for _ in 0..EM_ITERATIONS {
+            fit.maximise(&scores, &posterior, &observed);
+            posterior = (0..n)
+                .map(|e| {
+                    if is_known(e) {
+                        1.0
+                    } else {
+                        fit.posterior_of(scores.iter().map(|s| s[e]))
+                    }
+                })
+                .collect();
+        }
+        // The expert class is the one with the higher return.
+        if fit.params[0][0] < fit.params[0][2] {
+            for p in &mut fit.params {
+                *p = [p[2], p[3], p[0], p[1]];
+            }
+            fit.weight = 1.0 - fit.weight;
+            for (e, w) in posterior.iter_mut().enumerate() {
+                if !is_known(e) {
+                    *w = 1.0 - *w;
+                }
+            }
+        }
+        fit.posterior = posterior;
+        fit
+    }
+
+    /// The M step: weight, means and variances from the current posteriors; the first view
+    /// over every episode, the others over the `observed` ones.
+    fn maximise(&mut self, scores: &[Vec<f64>], posterior: &[f64], observed: &[bool]) {
+        let n = posterior.len() as f64;
+        let w1: f64 = posterior.iter().sum();
+        self.weight = (w1 / n).clamp(WEIGHT_FLOOR, 1.0 - WEIGHT_FLOOR);
+        for (view, (p, s)) in self.params.iter_mut().zip(scores).enumerate() {
+            // The known experts count in the first view (the return) only: the classifier
+            // trained on them, so its scores of them are no evidence.
+            let used = |e: usize| view == 0 || observed[e];
+            let moments = |weight: &dyn Fn(f64) -> f64| {
+                let mut total = 0.0;
+                let mut sum = 0.0;
+                for (e, (&x, &w)) in s.iter().zip(posterior).enumerate() {
+                    if used(e) {
+                        total += weight(w);
+                        sum += weight(w) * x;
+                    }
+                }
+                let total = f64::max(total, 1e-9);
+                let mean = sum / total;
+                let mut var = 0.0;
+                for (e, (&x, &w)) in s.iter().zip(posterior).enumerate() {
+                    if used(e) {
+                        var += weight(w) * (x - mean) * (x - mean);
+                    }
+                }
+                (mean, (var / total).max(MIN_VARIANCE))
+            };
+            let (m1, v1) = moments(&|w| w);
+            let (m0, v0) = moments(&|w| 1.0 - w);
+            *p = [m1, v1, m0, v0];
+        }
+    }
+
+    /// p(expert) of one episode given its rank scores in each view.
+    fn posterior_of(&self, scores: impl Iterator<Item = f64>) -> f64 {
+        let mut log_ratio = (self.weight / (1.0 - self.weight)).ln();
+        for (x, p) in scores.zip(&self.params) {
+            log_ratio += log_density(x, p[0], p[1]) - log_density(x, p[2], p[3]);
+        }
+        // A logistic of the log-odds, safe at both ends.
+        if log_ratio >= 0.0 {
+            1.0 / (1.0 + (-log_ratio).exp())
+        } else {
+            let e = log_ratio.exp();
+            e / (1.0 + e)
+        }
+    }
+
+    /// Each view's d', named by `names` (in the views' order).
+    pub fn separations(&self, names: &[&str]) -> Vec<ViewSeparation> {
+        self.params
+            .iter()
+            .zip(names)
+            .map(|(p, name)| ViewSeparation {
+                view: (*name).to_string(),
+                d_prime: (p[0] - p[2]) / ((p[1] + p[3]) / 2.0).sqrt(),
+            })
+            .collect()
+    }
+
+    /// What the model expects the accuracy of `posterior >= 0.5` to be: the mean of
+    /// max(posterior, 1 - posterior).
+    pub fn estimated_accuracy(&self) -> f64 {
+        let n = self.posterior.len().max(1) as f64;
+        self.posterior.iter().map(|&w| w.max(1.0 - w)).sum::<f64>() / n
+    }
+
+    /// The estimated expert fraction: the mean posterior.
+    pub fn expert_fraction(&self) -> f64 {
+        let n = self.posterior.len().max(1) as f64;
+        self.posterior.iter().sum::<f64>() / n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn normal(rng: &mut ChaCha8Rng) -> f64 {
+        // Box-Muller.
+        let u: f64 = rng.random_range(1e-12..1.0);
+        let v: f64 = rng.random_range(0.0..1.0);
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+
+    /// `n` episodes, the first `n_expert` expert; view 0 separates by `d0`, view 1 by `d1`.
+    fn two_views(n: usize, n_expert: usize, d0: f64, d1: f64, seed: u64) -> [Vec<f64>; 2] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for e in 0..n {
+            let expert = if e < n_expert { 1.0 } else { 0.0 };
+            a.push(500.0 + 100.0 * (d0 * expert + normal(&mut rng)));
+            b.push(d1 * expert + normal(&mut rng));
+        }
+        [a, b]
+    }
+
+    fn accuracy(posterior: &[f64], n_expert: usize) -> f64 {
+        posterior
+            .iter()
+            .enumerate()
+            .filter(|&(e, &w)| (w >= 0.5) == (e < n_expert))
+            .count() as f64
+            / posterior.len() as f64
+    }
+
+    #[test]
+    fn rank_scores_are_monotone_symmetric_and_share_ties() {
+        let s = rank_scores(&[3.0, 1.0, 2.0, 2.0, 10.0]);
+        assert!(
+            s[1] < s[2] && s[2] == s[3] && s[3] < s[0] && s[0] < s[4],
+            "{s:?}"
+        );
+        // The extremes mirror each other; the median maps to 0.
+        assert!((s[1] + s[4]).abs() < 1e-12);
+        assert!(rank_scores(&[5.0, 1.0, 3.0])[2].abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_view_that_separates_carries_the_fit_and_a_noise_view_gets_no_weight() {
+        let [strong, noise] = two_views(200, 80, 4.0, 0.0, 1);
+        let fit = Fit::new(&[&strong, &noise]);
+        let acc = accuracy(&fit.posterior, 80);
+        assert!(acc >= 0.9, "{acc}");
+        assert!((fit.expert_fraction() - 0.4).abs() < 0.05, "{}", fit.weight);
+        let d = fit.separations(&["return", "classifier"]);
+        assert!(d[0].d_prime > 2.0 && d[1].d_prime.abs() < 0.5, "{d:?}");
+        assert!(fit.estimated_accuracy() > 0.95);
+    }
+
+    #[test]
+    fn two_weak_views_together_beat_either_alone() {
+        let [a, b] = two_views(400, 200, 2.0, 2.0, 2);
+        let both = accuracy(&Fit::new(&[&a, &b]).posterior, 200);
+        let first = accuracy(&Fit::new(&[&a]).posterior, 200);
+        let second = accuracy(&Fit::new(&[&b]).posterior, 200);
+        assert!(both > first && both > second, "{both} {first} {second}");
+    }
+
+    #[test]
+    fn the_expert_class_is_the_one_with_the_higher_first_view() {
+        // The second view points the other way (higher for the weak class): the fit must still
+        // call the high-return class expert.
+        let [a, b] = two_views(100, 50, 3.0, -3.0, 3);
+        let fit = Fit::new(&[&a, &b]);
+        assert!(accuracy(&fit.posterior, 50) > 0.9);
+        let d = fit.separations(&["return", "other"]);
+        assert!(d[0].d_prime > 0.0 && d[1].d_prime < 0.0, "{d:?}");
+    }
+
+    #[test]
+    fn the_fused_quantiles_keep_the_top_half_and_weigh_both_views() {
+        let returns = [10.0, 20.0, 30.0, 40.0];
+        // A classifier that reverses the return's order still leaves the top half half.
+        let against = fused_quantiles(&returns, &rank_scores(&[4.0, 3.0, 2.0, 1.0]));
+        assert_eq!(
+            against.iter().filter(|&&q| q >= 0.5).count(),
+            2,
+            "{against:?}"
+        );
+        // One strong view outweighs a mild one.
+        let strong = fused_quantiles(&returns, &[0.0, 0.1, -0.1, 0.0]);
+        assert_eq!(strong, [0.125, 0.375, 0.625, 0.875]);
+        let agree = fused_quantiles(&returns, &rank_scores(&returns));
+        assert_eq!(agree, [0.125, 0.375, 0.625, 0.875]);
+        assert_eq!(agree.iter().filter(|&&q| q >= 0.5).count(), 2);
+    }
+
+    #[test]
+    fn tiny_and_constant_inputs_give_finite_posteriors() {
+        assert_eq!(Fit::new(&[&[5.0]]).posterior, [1.0]);
+        let fit = Fit::new(&[&[1.0; 10], &[2.0; 10]]);
+        assert!(fit.posterior.iter().all(|w| w.is_finite()), "{fit:?}");
+    }
+
+    proptest! {
+        #[test]
+        fn posteriors_are_probabilities_and_the_fit_is_repeatable(
+            values in prop::collection::vec((-1e3f64..1e3, -5f64..5.0), 3..60)
+        ) {
+            let (a, b): (Vec<f64>, Vec<f64>) = values.into_iter().unzip();
+            let fit = Fit::new(&[&a, &b]);
+            prop_assert!(fit.posterior.iter().all(|&w| (0.0..=1.0).contains(&w)));
+            prop_assert!((0.0..=1.0).contains(&fit.expert_fraction()));
+            prop_assert!(fit.estimated_accuracy() >= 0.5 - 1e-12);
+            prop_assert_eq!(&Fit::new(&[&a, &b]), &fit);
+            // The views are standardised: a change of units changes nothing.
+            let a3: Vec<f64> = a.iter().map(|x| x * 3.0 + 7.0).collect();
+            let rescaled = Fit::new(&[&a3, &b]).posterior;
+            for (x, y) in rescaled.iter().zip(&fit.posterior) {
+                prop_assert!((x - y).abs() < 1e-6, "{} {}", x, y);
+            }
+        }
+    }
+}
