@@ -294,6 +294,14 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
         "d': how far apart the fitted classes lie in each view. Agreement: the rank correlation \
          of the return and the classifier; near 0 the classifier has drifted from the return",
     );
+    ui.label(format!(
+        "stability {:.0} %: episodes every classifier puts on the same side",
+        100.0 * d.stability
+    ))
+    .on_hover_text(
+        "Of the episodes, the fraction that each classifier of the last two turns, on its own, \
+         selects or leaves out alike: the selection's reproducibility with another seed",
+    );
     let mut notes = vec![format!(
         "{} episode(s) within one uncertainty of theta",
         d.unstable

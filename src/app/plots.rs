@@ -89,13 +89,11 @@ pub fn confidence_histogram_ui(ui: &mut Ui, state: &AppState, out: &mut Commands
         .data
         .as_ref()
         .map_or(Statistic::Mean, |d| d.statistic)
-        .label();
+        .name();
     let label_mode = state.colouring == Colouring::Label && !s.confidence_expert.is_empty();
     let response = Plot::new("confidence_histogram")
         .legend(Legend::default())
-        .x_axis_label(format!(
-            "confidence = {statistic}  (drag to set theta_conf)"
-        ))
+        .x_axis_label(format!("{statistic} (drag: theta_conf)"))
         .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
         .x_grid_spacer(axis_grid(axis))
         .y_axis_label("episodes")

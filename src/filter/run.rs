@@ -170,6 +170,12 @@ pub struct Diagnostics {
     pub leans_on: String,
     /// The mean over episodes of `uncertainty`.
     pub mean_uncertainty: f64,
+    /// The fraction of episodes that every classifier of the last two turns, on its own,
+    /// puts on the same side of theta: an empirical bound on how reproducible the selection
+    /// is (1 - stability of the episodes could go either way with another seed). Files written
+    /// before it existed: 0.
+    #[serde(default)]
+    pub stability: f64,
     /// Episodes whose selection statistic lies within one `uncertainty` of the threshold:
     /// those whose selection another of the classifiers could have changed.
     pub unstable: usize,
@@ -658,7 +664,8 @@ fn classifier_view(scores: &[EpisodeScore]) -> Vec<f64> {
 }
 
 /// The classifier's view for the diagnostics' mixture fit: the mean of the standardised logits
-/// of the mean p and the min p (on their own scales, where the gap between the classes shows).
+/// of the mean p and the min p (on their own scales, where the gap between the classes shows:
+/// a mixture fitted to rank scores cannot find it, since ranks spread every view evenly).
 fn classifier_fit_view(scores: &[EpisodeScore]) -> Vec<f64> {
     let logit = |p: f64| {
         let p = p.clamp(1e-6, 1.0 - 1e-6);
@@ -683,13 +690,15 @@ fn set_fused(scores: &mut [EpisodeScore], returns: &[f64]) {
 
 /// Each episode's uncertainty: the spread of `statistic` over the classifiers' own scores
 /// (for the fused rank: the fusion of the return with each classifier's view); 0 with one
-/// classifier.
+/// classifier. Returns the stability: the fraction of episodes that every classifier puts on
+/// the same side of `theta`.
 fn set_uncertainty(
     scores: &mut [EpisodeScore],
     member_scores: &[Vec<EpisodeScore>],
     returns: &[f64],
     statistic: Statistic,
-) {
+    theta: f64,
+) -> f64 {
     let per_model: Vec<Vec<f64>> = member_scores
         .iter()
         .map(|m| match statistic {
@@ -698,11 +707,17 @@ fn set_uncertainty(
         })
         .collect();
     let mut values = Vec::with_capacity(per_model.len());
+    let mut stable = 0usize;
     for (e, s) in scores.iter_mut().enumerate() {
         values.clear();
         values.extend(per_model.iter().map(|m| m[e]));
         s.uncertainty = spread(&values);
+        let above = values.iter().filter(|&&v| v >= theta).count();
+        if above == 0 || above == values.len() {
+            stable += 1;
+        }
     }
+    stable as f64 / scores.len().max(1) as f64
 }
 
 /// Deals the episodes into `folds` folds: a seeded shuffle, then round-robin, so the folds
@@ -782,6 +797,8 @@ fn run_on_pool(
     // Set when the first turn settled and the next one only measures the spread: its scores
     // and per-step p.
     let mut spread_only: Option<(Vec<EpisodeScore>, Vec<f32>)> = None;
+    // The last stability (see `set_uncertainty`).
+    let mut stability = 1.0;
     for turn in 0..config.max_turns.max(1) {
         progress(Progress::Turn {
             turn,
@@ -902,13 +919,25 @@ fn run_on_pool(
             scores = first;
             step_p = first_p;
             fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
-            set_uncertainty(&mut scores, &recent_models, &returns, config.statistic);
+            stability = set_uncertainty(
+                &mut scores,
+                &recent_models,
+                &returns,
+                config.statistic,
+                theta,
+            );
             if let Some(first) = &mut first_turn {
                 first.0.clone_from(&scores);
             }
             break;
         }
-        set_uncertainty(&mut scores, &recent_models, &returns, config.statistic);
+        stability = set_uncertainty(
+            &mut scores,
+            &recent_models,
+            &returns,
+            config.statistic,
+            theta,
+        );
         if first_turn.is_none() {
             first_turn = Some((scores.clone(), is_positive.clone()));
         }
@@ -971,7 +1000,7 @@ fn run_on_pool(
         }
         statistic = Statistic::Fused;
         theta = FUSION_THETA;
-        set_uncertainty(&mut scores, &recent_models, &returns, statistic);
+        stability = set_uncertainty(&mut scores, &recent_models, &returns, statistic, theta);
         for s in &mut scores {
             s.selected = s.statistic(statistic) >= theta;
         }
@@ -980,6 +1009,7 @@ fn run_on_pool(
     let mut diagnostics = diagnostics(&fit, &scores, &returns, theta, statistic);
     diagnostics.stalled = stalled;
     diagnostics.drifted = drifted;
+    diagnostics.stability = stability;
     let episodes = scores;
     let offset = |v: Vec<usize>| v.into_iter().map(|e| e + first).collect();
     let result = FilterResult {
@@ -1052,6 +1082,7 @@ fn diagnostics(
         agreement: correlation(&rank_scores(returns), &classifier_view(scores)),
         stalled: false,
         drifted: false,
+        stability: 1.0,
     }
 }
 
