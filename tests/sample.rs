@@ -529,3 +529,41 @@ fn the_sift_recipe_selects_by_the_min_and_a_lone_statistic_needs_a_theta() {
     );
     assert!(!dir.path().join("S.json").exists());
 }
+
+#[test]
+fn the_filter_suite_prints_one_row_per_labelled_dataset() {
+    // bench/filter_suite.sh on a folder holding the sample (and its labels) and one dataset
+    // without labels, which it must leave out; one seed, one turn, to keep it short.
+    let dir = tempfile::tempdir().unwrap();
+    let sample = common::sample();
+    std::os::unix::fs::symlink(&sample, dir.path().join("sample.zarr")).unwrap();
+    std::fs::copy(
+        sample.with_file_name("sample.labels.csv"),
+        dir.path().join("sample.labels.csv"),
+    )
+    .unwrap();
+    std::os::unix::fs::symlink(&sample, dir.path().join("unlabelled.zarr")).unwrap();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/filter_suite.sh");
+    let run = std::process::Command::new("bash")
+        .arg(&script)
+        .arg(dir.path())
+        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
+        .env("SEEDS", "0")
+        .env("SIFT_FILTER_FLAGS", "--epochs 1 --max-turns 1")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 3, "header, rule, one row: {stdout}");
+    assert!(
+        lines[0].starts_with("| dataset | episodes | accuracy mean / worst |"),
+        "{stdout}"
+    );
+    let row: Vec<&str> = lines[2].split('|').map(str::trim).collect();
+    assert_eq!(&row[1..3], ["sample", "40"], "{stdout}");
+    // The baselines of the sample: top 10 % 0.625, top 50 % 0.825 (docs/RESULTS.md).
+    assert_eq!(&row[6..8], ["0.625", "0.825"], "{stdout}");
+    assert!(stderr.contains("sample seed 0: accuracy"), "{stderr}");
+}
