@@ -965,7 +965,8 @@ fn run_on_pool(
         // Membership is recomputed from scratch each turn; stop when it settles. A turn that
         // selects nothing ends the run too.
         let settled = selected == positives;
-        if settled && turn == 0 && config.final_fusion && recent_models.len() < 2 {
+        let turns_left = turn + 1 < config.max_turns.max(1);
+        if settled && turn == 0 && config.final_fusion && recent_models.len() < 2 && turns_left {
             // With the fusion at the end, a run that settles at once trains one more
             // classifier (another seed, the same positives) to measure the first against;
             // the first turn's verdict stands.
@@ -1320,6 +1321,14 @@ mod tests {
         );
         assert_eq!(d.separation.len(), 2);
         assert!(!d.stalled, "{d:?}");
+        // One turn only: no turn to spare for the spread, and the per-step p stay whole.
+        let one = FilterConfig {
+            max_turns: 1,
+            ..config
+        };
+        let outcome = run(&ds, &one, &AtomicBool::new(false), &mut |_| {}).unwrap();
+        assert_eq!(outcome.step_probabilities.len(), ds.n_transitions());
+        assert_eq!(outcome.result.turns.len(), 1);
     }
 
     #[test]
