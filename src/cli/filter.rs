@@ -94,8 +94,9 @@ pub struct FilterArgs {
     /// the paper's exact recipe.
     #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
-    /// theta_conf (default: the recipe's: robust 0.5 on the fused rank, paper 0.96 push / 0.95
-    /// lift on the mean p, sift 0.01 on the min p).
+    /// theta_conf of the loop (default: the recipe's: robust and sift 0.01 on the min p, paper
+    /// 0.96 push / 0.95 lift on the mean p). robust then selects the top half by the fused rank
+    /// whatever the loop's theta.
     #[arg(long)]
     theta: Option<f64>,
     /// Seed positives: the top fraction of episodes by return.
