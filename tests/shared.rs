@@ -10,6 +10,7 @@ use sift::dataset::FieldName;
 use sift::dataset::checks::run_checks;
 use sift::dataset::stats::episode_stats;
 use sift::formats::{self, Overwrite, ReadOptions, WriteOptions};
+use sift::workspace::Recipe;
 use sift::{LayoutKind, Task};
 
 fn raw() -> ReadOptions {
@@ -276,34 +277,11 @@ fn the_sift_recipe_beats_both_return_baselines_on_push_dev() {
     // The measure on the shared dev set, with the full config of Sift's recipe (about
     // a minute in release). Recorded runs: docs/RESULTS.md (seed 0: precision 0.892,
     // accuracy 0.925; top 10 % 0.833 / 0.567, top 50 % 0.733 / 0.733).
-    let Some(path) = common::shared("push-sim-mixed-dev.zarr") else {
+    let Some((sift, top10, top50, _)) =
+        recipe_on("push-sim-mixed-dev.zarr", Task::Push, Recipe::Sift)
+    else {
         return;
     };
-    let ds = formats::read(&path, &ReadOptions::default()).unwrap();
-    let labels = formats::read_labels(&formats::labels_sidecar(&path)).unwrap();
-    let expert: Vec<bool> = labels
-        .for_dataset(&ds)
-        .unwrap()
-        .iter()
-        .map(|r| r.is_expert)
-        .collect();
-    let config = sift::workspace::Recipe::Sift.config(Task::Push);
-    let cancel = std::sync::atomic::AtomicBool::new(false);
-    let outcome = sift::filter::run(&ds, &config, &cancel, &mut |_| {}).unwrap();
-    let r = &outcome.result;
-    let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
-    let mask = |indices: &[usize]| {
-        let mut m = vec![false; ds.n_episodes()];
-        for &i in indices {
-            m[i] = true;
-        }
-        m
-    };
-    use sift::selection::Confusion;
-    let sift = Confusion::of(&selected, &expert);
-    let top10 = Confusion::of(&mask(&r.baselines.top10), &expert);
-    let top50 = Confusion::of(&mask(&r.baselines.top50), &expert);
-    eprintln!("sift {sift:?}\ntop10 {top10:?}\ntop50 {top50:?}");
     // Well above both: ten points of accuracy over the better baseline, and more precise.
     let best_accuracy = top10.accuracy().max(top50.accuracy());
     assert!(
@@ -324,11 +302,12 @@ fn the_sift_recipe_beats_both_return_baselines_on_push_dev() {
     );
 }
 
-/// The default recipe's run on a shared dev set (seed 0), its confusion matrix and the return
+/// A recipe's run on a shared dev set (seed 0), its confusion matrix and the return
 /// baselines' against the labels, and the result.
-fn default_recipe_on(
+fn recipe_on(
     name: &str,
     task: Task,
+    recipe: sift::workspace::Recipe,
 ) -> Option<(
     sift::selection::Confusion,
     sift::selection::Confusion,
@@ -345,7 +324,7 @@ fn default_recipe_on(
         .iter()
         .map(|r| r.is_expert)
         .collect();
-    let config = sift::workspace::Recipe::default().config(task);
+    let config = recipe.config(task);
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let r = sift::filter::run(&ds, &config, &cancel, &mut |_| {})
         .unwrap()
@@ -361,7 +340,10 @@ fn default_recipe_on(
     let ours = Confusion::of(&selected, &expert);
     let top10 = Confusion::of(&mask(&r.baselines.top10), &expert);
     let top50 = Confusion::of(&mask(&r.baselines.top50), &expert);
-    eprintln!("{name}: default {ours:?}\ntop10 {top10:?}\ntop50 {top50:?}");
+    eprintln!(
+        "{name}: {} {ours:?}\ntop10 {top10:?}\ntop50 {top50:?}",
+        recipe.name()
+    );
     Some((ours, top10, top50, r))
 }
 
@@ -384,7 +366,8 @@ fn assert_reports_its_uncertainty(r: &sift::filter::FilterResult) {
 #[test]
 fn the_default_beats_both_return_baselines_on_push_dev() {
     // Recorded runs: docs/RESULTS.md (the default on the tuning sets).
-    let Some((ours, top10, top50, r)) = default_recipe_on("push-sim-mixed-dev.zarr", Task::Push)
+    let Some((ours, top10, top50, r)) =
+        recipe_on("push-sim-mixed-dev.zarr", Task::Push, Recipe::default())
     else {
         return;
     };
@@ -400,7 +383,8 @@ fn the_default_beats_both_return_baselines_on_push_dev() {
 #[test]
 fn the_default_beats_the_top_half_by_return_on_lift_dev() {
     // Lift is where the return is the better evidence: the default must use it, not lose to it.
-    let Some((ours, top10, top50, r)) = default_recipe_on("lift-sim-mixed-dev.zarr", Task::Lift)
+    let Some((ours, top10, top50, r)) =
+        recipe_on("lift-sim-mixed-dev.zarr", Task::Lift, Recipe::default())
     else {
         return;
     };

@@ -117,19 +117,11 @@ impl Fit {
     /// least one view, all of the same length). The first view names the expert class: the
     /// component with its higher mean. Starts from the top half by the first view.
     pub fn new(views: &[&[f64]]) -> Fit {
-        Fit::with_known(views, &[])
-    }
-
-    /// As [`Fit::new`], with some episodes known to be experts (`known[e]`; shorter or empty:
-    /// none): their posterior is 1, they shape the expert class of the first view, and their
-    /// values in the other views are taken as missing.
-    fn with_known(views: &[&[f64]], known: &[bool]) -> Fit {
         let n = views.first().map_or(0, |v| v.len());
-        let is_known = |e: usize| known.get(e).copied().unwrap_or(false);
         let scores: Vec<Vec<f64>> = views.iter().map(|v| standardise(v)).collect();
         let mut posterior: Vec<f64> = (0..n)
             .map(|e| {
-                if is_known(e) || scores.first().is_some_and(|s| s[e] > 0.0) {
+                if scores.first().is_some_and(|s| s[e] > 0.0) {
                     1.0
                 } else {
                     0.0
@@ -146,17 +138,10 @@ impl Fit {
             fit.weight = 1.0;
             return fit;
         }
-        let observed: Vec<bool> = (0..n).map(|e| !is_known(e)).collect();
         for _ in 0..EM_ITERATIONS {
-            fit.maximise(&scores, &posterior, &observed);
+            fit.maximise(&scores, &posterior);
             posterior = (0..n)
-                .map(|e| {
-                    if is_known(e) {
-                        1.0
-                    } else {
-                        fit.posterior_of(scores.iter().map(|s| s[e]))
-                    }
-                })
+                .map(|e| fit.posterior_of(scores.iter().map(|s| s[e])))
                 .collect();
         }
         // The expert class is the one with the higher return.
@@ -165,44 +150,35 @@ impl Fit {
                 *p = [p[2], p[3], p[0], p[1]];
             }
             fit.weight = 1.0 - fit.weight;
-            for (e, w) in posterior.iter_mut().enumerate() {
-                if !is_known(e) {
-                    *w = 1.0 - *w;
-                }
+            for w in &mut posterior {
+                *w = 1.0 - *w;
             }
         }
         fit.posterior = posterior;
         fit
     }
 
-    /// The M step: weight, means and variances from the current posteriors; the first view
-    /// over every episode, the others over the `observed` ones.
-    fn maximise(&mut self, scores: &[Vec<f64>], posterior: &[f64], observed: &[bool]) {
+    /// The M step: weight, means and variances from the current posteriors.
+    fn maximise(&mut self, scores: &[Vec<f64>], posterior: &[f64]) {
         let n = posterior.len() as f64;
         let w1: f64 = posterior.iter().sum();
         self.weight = (w1 / n).clamp(WEIGHT_FLOOR, 1.0 - WEIGHT_FLOOR);
-        for (view, (p, s)) in self.params.iter_mut().zip(scores).enumerate() {
-            // The known experts count in the first view (the return) only: the classifier
-            // trained on them, so its scores of them are no evidence.
-            let used = |e: usize| view == 0 || observed[e];
+        for (p, s) in self.params.iter_mut().zip(scores) {
             let moments = |weight: &dyn Fn(f64) -> f64| {
-                let mut total = 0.0;
-                let mut sum = 0.0;
-                for (e, (&x, &w)) in s.iter().zip(posterior).enumerate() {
-                    if used(e) {
-                        total += weight(w);
-                        sum += weight(w) * x;
-                    }
-                }
-                let total = f64::max(total, 1e-9);
-                let mean = sum / total;
-                let mut var = 0.0;
-                for (e, (&x, &w)) in s.iter().zip(posterior).enumerate() {
-                    if used(e) {
-                        var += weight(w) * (x - mean) * (x - mean);
-                    }
-                }
-                (mean, (var / total).max(MIN_VARIANCE))
+                let total = posterior.iter().map(|&w| weight(w)).sum::<f64>().max(1e-9);
+                let mean = s
+                    .iter()
+                    .zip(posterior)
+                    .map(|(&x, &w)| weight(w) * x)
+                    .sum::<f64>()
+                    / total;
+                let var = s
+                    .iter()
+                    .zip(posterior)
+                    .map(|(&x, &w)| weight(w) * (x - mean) * (x - mean))
+                    .sum::<f64>()
+                    / total;
+                (mean, var.max(MIN_VARIANCE))
             };
             let (m1, v1) = moments(&|w| w);
             let (m0, v0) = moments(&|w| 1.0 - w);

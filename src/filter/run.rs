@@ -793,7 +793,7 @@ fn run_on_pool(
     let mut previous_models: Vec<Vec<EpisodeScore>> = Vec::new();
     let mut recent_models: Vec<Vec<EpisodeScore>> = Vec::new();
     // The first turn's scores: its classifier learnt the seed and nothing the loop let in.
-    let mut first_turn: Option<(Vec<EpisodeScore>, Vec<bool>)> = None;
+    let mut first_turn: Option<Vec<EpisodeScore>> = None;
     // Set when the first turn settled and the next one only measures the spread: its scores
     // and per-step p.
     let mut spread_only: Option<(Vec<EpisodeScore>, Vec<f32>)> = None;
@@ -927,7 +927,7 @@ fn run_on_pool(
                 theta,
             );
             if let Some(first) = &mut first_turn {
-                first.0.clone_from(&scores);
+                first.clone_from(&scores);
             }
             break;
         }
@@ -939,7 +939,7 @@ fn run_on_pool(
             theta,
         );
         if first_turn.is_none() {
-            first_turn = Some((scores.clone(), is_positive.clone()));
+            first_turn = Some(scores.clone());
         }
         for (s, &v) in scores.iter_mut().zip(&statistic) {
             s.selected = v >= theta;
@@ -993,7 +993,7 @@ fn run_on_pool(
     // turn's classifier, which learnt the seed alone, is fused with the return instead.
     let drifted = agreement < MIN_AGREEMENT;
     if config.final_fusion && statistic != Statistic::Fused {
-        if drifted && let Some((first, _seed)) = first_turn.take() {
+        if drifted && let Some(first) = first_turn.take() {
             recent_models = vec![first.clone()];
             scores = first;
             set_fused(&mut scores, &returns);
