@@ -144,6 +144,16 @@ pub enum SiftError {
         /// What is wrong (line, column, value).
         message: String,
     },
+    /// A review file (an analyst's labels) is malformed or does not fit the dataset.
+    #[error("{path}{}: review file: {message}", line.map(|l| format!(", line {l}")).unwrap_or_default())]
+    Review {
+        /// The review file.
+        path: PathBuf,
+        /// The line (1 is the header), where one is at fault.
+        line: Option<usize>,
+        /// What is wrong.
+        message: String,
+    },
     /// A result or selection file is malformed or does not fit the dataset.
     #[error("{path}: result file: {field}: {message}")]
     ResultFile {
@@ -224,6 +234,7 @@ impl SiftError {
             SiftError::UnknownObsDim { .. } => "UnknownObsDim",
             SiftError::Layout { .. } => "Layout",
             SiftError::Labels { .. } => "Labels",
+            SiftError::Review { .. } => "Review",
             SiftError::ResultFile { .. } => "ResultFile",
             SiftError::PolicyFile { .. } => "PolicyFile",
             SiftError::Exists { .. } => "Exists",

@@ -41,6 +41,44 @@ pub fn select_into(
     }
 }
 
+/// How [`review_queue`] orders the episodes, in words the app shows.
+pub const REVIEW_QUEUE_RULE: &str = "closest to theta_conf in units of its uncertainty: \
+     |score - theta| / (uncertainty + 0.01), smallest first; unreviewed episodes only";
+
+/// The uncertainty floor of [`review_queue`]: keeps an episode that one classifier scored
+/// (uncertainty 0) from ranking by its distance alone at a scale of its own.
+const QUEUE_UNCERTAINTY_FLOOR: f64 = 0.01;
+
+/// The episodes whose label would help most, first: the unreviewed ones ordered by how far
+/// their score lies from `theta` in units of its uncertainty (ties by index). The episodes
+/// the classifiers disagree on and those at the boundary come first; both are where the
+/// selection could go either way. Episodes without a finite score come last, by index.
+pub fn review_queue(
+    confidence: &[f64],
+    uncertainty: Option<&[f64]>,
+    theta: f64,
+    reviewed: &Overrides,
+) -> Vec<usize> {
+    let margin = |e: usize| {
+        let c = confidence[e];
+        if !c.is_finite() {
+            return f64::INFINITY;
+        }
+        let u = uncertainty
+            .and_then(|u| u.get(e))
+            .copied()
+            .filter(|u| u.is_finite())
+            .unwrap_or(0.0);
+        (c - theta).abs() / (u + QUEUE_UNCERTAINTY_FLOOR)
+    };
+    let mut queue: Vec<(f64, usize)> = (0..confidence.len())
+        .filter(|e| !reviewed.contains_key(e))
+        .map(|e| (margin(e), e))
+        .collect();
+    queue.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    queue.into_iter().map(|(_, e)| e).collect()
+}
+
 /// An episode-level confusion matrix of a selection against ground-truth expert labels.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Confusion {

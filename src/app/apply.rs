@@ -39,7 +39,8 @@ impl SiftApp {
                 if let Some(d) = &mut s.data {
                     match d.open_result(&path) {
                         Ok(theta) => {
-                            s.overrides = d.file_overrides.clone();
+                            s.overrides = d.reviewed.clone();
+                            adopt_file_overrides(s);
                             if let Some(t) = theta {
                                 s.theta = sift::selection::clamp_theta(t);
                             }
@@ -102,15 +103,95 @@ impl SiftApp {
                 }
             }
             Command::SetOverride(e, value) => {
-                match value {
-                    Some(v) => s.overrides.insert(e, v),
-                    None => s.overrides.remove(&e),
-                };
+                if let Some(before) = set_label(s, e, value) {
+                    s.review.history.push(state::ReviewStep {
+                        episode: e,
+                        before,
+                        skip: false,
+                    });
+                }
                 s.recompute();
+                s.refresh_review_queue();
             }
             Command::ClearOverrides => {
+                let labelled: Vec<usize> = s
+                    .data
+                    .as_ref()
+                    .map(|d| d.reviewed.keys().copied().collect())
+                    .unwrap_or_default();
+                for e in labelled {
+                    if let Some(before) = set_label(s, e, None) {
+                        s.review.history.push(state::ReviewStep {
+                            episode: e,
+                            before,
+                            skip: false,
+                        });
+                    }
+                }
+                // Pins of a minimal selection file that are no review labels go too.
                 s.overrides.clear();
                 s.recompute();
+                s.refresh_review_queue();
+            }
+            Command::StartReview => {
+                s.review.active = true;
+                s.review.skipped.clear();
+                s.refresh_review_queue();
+                match s.review.queue.first().copied() {
+                    Some(e) => focus_playing(s, e),
+                    None => s.log(Level::Info, "review: every episode is reviewed"),
+                }
+            }
+            Command::StopReview => {
+                s.review.active = false;
+                s.playback.playing = false;
+            }
+            Command::Review(answer) => {
+                let Some(e) = s.playback.episode else { return };
+                let label = match answer {
+                    state::ReviewAnswer::Expert => Some(true),
+                    state::ReviewAnswer::NotExpert => Some(false),
+                    state::ReviewAnswer::Skip => None,
+                };
+                match label {
+                    Some(v) => {
+                        if let Some(before) = set_label(s, e, Some(v)) {
+                            s.review.history.push(state::ReviewStep {
+                                episode: e,
+                                before,
+                                skip: false,
+                            });
+                        }
+                        s.recompute();
+                    }
+                    None => {
+                        s.review.skipped.insert(e);
+                        s.review.history.push(state::ReviewStep {
+                            episode: e,
+                            before: None,
+                            skip: true,
+                        });
+                    }
+                }
+                s.refresh_review_queue();
+                match s.review.queue.first().copied() {
+                    Some(next) => focus_playing(s, next),
+                    None => s.log(Level::Info, "review: the queue is empty"),
+                }
+            }
+            Command::UndoReview => {
+                let Some(step) = s.review.history.pop() else {
+                    s.log(Level::Info, "review: nothing to undo");
+                    return;
+                };
+                if step.skip {
+                    s.review.skipped.remove(&step.episode);
+                } else {
+                    set_label(s, step.episode, step.before);
+                    s.recompute();
+                }
+                s.refresh_review_queue();
+                focus_playing(s, step.episode);
             }
             Command::SortBy(column) => {
                 if s.table.sort == column {
@@ -293,6 +374,12 @@ impl SiftApp {
                 s.theta = theta;
                 s.recompute();
                 s.sort_table();
+                s.refresh_review_queue();
+                if s.review.active
+                    && let Some(e) = s.review.queue.first().copied()
+                {
+                    focus_playing(s, e);
+                }
             }
         }
     }
@@ -355,6 +442,7 @@ impl SiftApp {
         }
         let Some(data) = &self.state.data else { return };
         let ds = data.ds.clone();
+        let review = data.review_labels();
         let form = self.state.filter_form.clone();
         let config = match form.options().config(ds.layout().task) {
             Ok(c) => c,
@@ -365,7 +453,7 @@ impl SiftApp {
         };
         self.filter_statistic = config.statistic;
         match Job::spawn("sift-filter", ctx, "starting the filter", move |r| {
-            let outcome = filter::run(&ds, &config, r.cancel_flag(), &mut |p| {
+            let outcome = filter::run_reviewed(&ds, &config, &review, r.cancel_flag(), &mut |p| {
                 // Turn results must arrive; epoch ticks may be dropped.
                 match p {
                     Progress::Epoch { .. } => r.progress(FilterMsg::Progress(p)),
@@ -438,6 +526,54 @@ impl SiftApp {
     }
 }
 
+/// Sets dataset episode `e`'s review label and the selection's pin, writing the review file;
+/// returns the label it had, or `None` (logged) when the file could not be written (then
+/// nothing changed).
+fn set_label(s: &mut AppState, e: usize, label: Option<bool>) -> Option<Option<bool>> {
+    let d = s.data.as_mut()?;
+    let before = d.reviewed.get(&e).copied();
+    if let Err(err) = d.set_review_label(e, label) {
+        s.log(Level::Error, format!("review: {err}"));
+        return None;
+    }
+    match label {
+        Some(v) => s.overrides.insert(e, v),
+        None => s.overrides.remove(&e),
+    };
+    Some(before)
+}
+
+/// The include/exclude overrides a result file stores (written before review labels existed,
+/// or by another tool) become review labels where the review has none (one concept).
+fn adopt_file_overrides(s: &mut AppState) {
+    let Some(d) = &mut s.data else { return };
+    let legacy: sift::selection::Overrides = d
+        .file_overrides
+        .iter()
+        .filter(|(i, _)| !d.reviewed.contains_key(i))
+        .map(|(&i, &v)| (i, v))
+        .collect();
+    s.overrides.extend(legacy.iter().map(|(&i, &v)| (i, v)));
+    if legacy.is_empty() || d.review.is_none() {
+        return;
+    }
+    d.adopt_review_labels(&legacy);
+    s.log(
+        Level::Info,
+        format!(
+            "the result file's {} overrides are review labels now (written with your next label)",
+            legacy.len()
+        ),
+    );
+}
+
+/// Focuses `e` from its first step and plays it (the review mode shows each episode moving).
+fn focus_playing(s: &mut AppState, e: usize) {
+    focus(s, e);
+    s.playback.step = 0;
+    s.playback.playing = true;
+}
+
 fn focus(s: &mut AppState, e: usize) {
     let Some(data) = &s.data else { return };
     if e >= data.ds.n_episodes() {
@@ -477,9 +613,12 @@ fn set_dataset(s: &mut AppState, view: Workspace) {
             .display()
             .to_string();
     }
+    // The review labels pin the selection; overrides of an older result file become labels.
     s.overrides
-        .extend(view.file_overrides.iter().map(|(&i, &v)| (i, v)));
+        .extend(view.reviewed.iter().map(|(&i, &v)| (i, v)));
+    s.review = state::ReviewState::default();
     s.data = Some(view);
+    adopt_file_overrides(s);
     apply_stored_selection(s);
     if let Some(t) = theta {
         s.theta = sift::selection::clamp_theta(t);

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use super::state::{Command, LoadRequest};
+use super::state::{Command, LoadRequest, ReviewAnswer};
 use super::{SiftApp, panels, plots, table, view3d};
 
 impl SiftApp {
@@ -54,6 +54,8 @@ impl SiftApp {
                     panels::open_ui(ui, &self.state, out);
                     ui.separator();
                     panels::threshold_ui(ui, &self.state, out);
+                    ui.separator();
+                    panels::review_ui(ui, &self.state, jobs.filter.is_some(), out);
                     ui.separator();
                     panels::jobs_ui(ui, &self.state, &jobs, out);
                 });
@@ -113,7 +115,25 @@ impl SiftApp {
                 if i.key_pressed(egui::Key::Space) {
                     out.push(Command::TogglePlay);
                 }
-                if i.key_pressed(egui::Key::ArrowDown) || i.key_pressed(egui::Key::N) {
+                let reviewing = self.state.review.active;
+                if reviewing {
+                    for (key, answer) in [
+                        (egui::Key::E, ReviewAnswer::Expert),
+                        (egui::Key::N, ReviewAnswer::NotExpert),
+                        (egui::Key::S, ReviewAnswer::Skip),
+                    ] {
+                        if i.key_pressed(key) {
+                            out.push(Command::Review(answer));
+                        }
+                    }
+                    if i.key_pressed(egui::Key::U) {
+                        out.push(Command::UndoReview);
+                    }
+                }
+                // N steps through the table outside the review mode, where it means "not".
+                if i.key_pressed(egui::Key::ArrowDown)
+                    || (!reviewing && i.key_pressed(egui::Key::N))
+                {
                     out.push(Command::StepFocus(1));
                 }
                 if i.key_pressed(egui::Key::ArrowUp) || i.key_pressed(egui::Key::P) {

@@ -66,7 +66,9 @@ pub fn summary_ui(ui: &mut Ui, state: &AppState) {
             ))
             .color(palette::SELECTED),
         )
-        .on_hover_text("Episodes whose confidence reaches theta_conf, plus manual overrides");
+        .on_hover_text(
+            "Episodes whose confidence reaches theta_conf; a reviewed episode by its label",
+        );
         if let Some(c) = &s.confusion {
             ui.separator();
             ui.label(format!(
@@ -80,9 +82,11 @@ pub fn summary_ui(ui: &mut Ui, state: &AppState) {
                 c.tp, c.fp, c.tn, c.r#fn
             ));
         }
-        if !state.overrides.is_empty() {
+        if let Some(d) = &state.data
+            && !d.reviewed.is_empty()
+        {
             ui.separator();
-            ui.label(format!("{} overrides", state.overrides.len()));
+            ui.label(format!("{} reviewed", d.reviewed.len()));
         }
     });
 }
@@ -213,8 +217,123 @@ pub fn threshold_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
             out.push(Command::SetColouring(Colouring::Label));
         }
     });
-    if !state.overrides.is_empty() && ui.button("Clear overrides").clicked() {
-        out.push(Command::ClearOverrides);
+}
+
+/// The review mode: the analyst's labels, the queue's current episode and its keys, and the
+/// retrain button.
+pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut Commands) {
+    ui.heading("Review");
+    let Some(data) = &state.data else {
+        ui.weak("Open a dataset first.");
+        return;
+    };
+    let experts = data.reviewed.values().filter(|&&v| v).count();
+    let not_experts = data.reviewed.len() - experts;
+    let file = data.review.as_ref().map_or_else(
+        || "opened without a review file: labels are not kept".to_string(),
+        |r| format!("kept in {}", r.path.display()),
+    );
+    ui.label(format!(
+        "{} reviewed: {experts} expert, {not_experts} not",
+        data.reviewed.len()
+    ))
+    .on_hover_text(file);
+    if let Some(r) = data.filter.as_ref().and_then(|f| f.review.as_ref()) {
+        let chose = r.calibration.map_or(String::new(), |c| {
+            format!(
+                " (they set the classifier's weight {:.1}, theta {:.3})",
+                c.classifier_weight, c.theta
+            )
+        });
+        ui.weak(format!(
+            "the result honours {} label(s){chose}",
+            r.experts + r.not_experts
+        ));
+    }
+    if state.review.active {
+        match state.playback.episode {
+            Some(e) => {
+                let score = data.confidence.as_ref().map(|c| c[e]);
+                let u = data.uncertainty.as_ref().map(|u| u[e]);
+                let mut text = format!("episode {}", data.file_index(e));
+                if let Some(c) = score {
+                    text.push_str(&format!(" · score {c:.3}"));
+                }
+                if let Some(u) = u.filter(|&u| u > 0.0) {
+                    text.push_str(&format!(" ± {u:.3}"));
+                }
+                match data.reviewed.get(&e) {
+                    Some(true) => text.push_str(" · labelled expert"),
+                    Some(false) => text.push_str(" · labelled not expert"),
+                    None => {}
+                }
+                ui.label(RichText::new(text).strong());
+            }
+            None => {
+                ui.weak("the queue is empty");
+            }
+        }
+        ui.horizontal_wrapped(|ui| {
+            let answers = [
+                ("Expert (E)", super::state::ReviewAnswer::Expert),
+                ("Not expert (N)", super::state::ReviewAnswer::NotExpert),
+                ("Skip (S)", super::state::ReviewAnswer::Skip),
+            ];
+            for (text, answer) in answers {
+                if ui
+                    .add_enabled(state.playback.episode.is_some(), egui::Button::new(text))
+                    .clicked()
+                {
+                    out.push(Command::Review(answer));
+                }
+            }
+            if ui
+                .add_enabled(
+                    !state.review.history.is_empty(),
+                    egui::Button::new("Undo (U)"),
+                )
+                .clicked()
+            {
+                out.push(Command::UndoReview);
+            }
+        });
+        ui.weak(format!(
+            "{} in the queue, asked {}",
+            state.review.queue.len(),
+            state.review_rule()
+        ));
+        if ui.button("Stop review").clicked() {
+            out.push(Command::StopReview);
+        }
+    } else if ui
+        .button("Start review")
+        .on_hover_text("Ask the episodes whose label would help most, one at a time, playing")
+        .clicked()
+    {
+        out.push(Command::StartReview);
+    }
+    if !data.reviewed.is_empty() {
+        ui.horizontal(|ui| {
+            if ui
+                .add_enabled(!filter_running, egui::Button::new("Retrain with my labels"))
+                .on_hover_text(
+                    "Run the filter form's recipe with the review labels: reviewed experts are \
+                     positives and reviewed non-experts negatives in every turn, each reviewed \
+                     episode selects itself, and they choose the fused rank's weight and \
+                     threshold",
+                )
+                .clicked()
+            {
+                out.push(Command::RunFilter);
+            }
+            if ui
+                .small_button("Clear labels")
+                .on_hover_text("Remove every review label (U undoes one at a time)")
+                .clicked()
+            {
+                out.push(Command::ClearOverrides);
+            }
+        });
     }
 }
 

@@ -248,6 +248,27 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                         .radius(2.5),
                 );
             }
+            // The reviewed episodes: a ring in the colour of their label.
+            for (label, name, colour) in [
+                (true, "reviewed: expert", palette::EXPERT),
+                (false, "reviewed: not expert", palette::OTHER),
+            ] {
+                let ring: Vec<[f64; 2]> = data
+                    .reviewed
+                    .iter()
+                    .filter(|&(&e, &v)| v == label && e < conf.len())
+                    .map(|(&e, _)| [axis.to_axis(conf[e]), data.returns[e]])
+                    .collect();
+                if !ring.is_empty() {
+                    plot_ui.points(
+                        Points::new(name, PlotPoints::from(ring))
+                            .color(colour)
+                            .shape(egui_plot::MarkerShape::Diamond)
+                            .radius(4.5)
+                            .filled(false),
+                    );
+                }
+            }
             if let Some(e) = focus {
                 plot_ui.points(
                     Points::new(
@@ -361,8 +382,12 @@ pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     if let Some(p) = &data.policy {
         info.push_str(&format!("  label {}", p[e]));
     }
-    if let Some(&o) = state.overrides.get(&e) {
-        info.push_str(if o { "  (forced in)" } else { "  (forced out)" });
+    if let Some(&o) = data.reviewed.get(&e) {
+        info.push_str(if o {
+            "  (reviewed: expert)"
+        } else {
+            "  (reviewed: not expert)"
+        });
     }
     ui.label(info);
     let probabilities = data.episode_probabilities(e);

@@ -11,7 +11,7 @@ use sift::formats::ReadOptions;
 use sift::selection::{Overrides, ScoreAxis, SelectionView};
 use sift::symmetry::{Rotation, Symmetry};
 use sift::workspace::{
-    FilterOptions, OpenRequest, Recipe, ResultChoice, ThresholdChoice, Workspace,
+    FilterOptions, OpenRequest, Recipe, ResultChoice, ReviewChoice, ThresholdChoice, Workspace,
 };
 use sift::{Dataset, LayoutKind};
 
@@ -28,6 +28,8 @@ pub struct LoadRequest {
     pub labels: Option<PathBuf>,
     /// Observation layout override (default: detected).
     pub layout: Option<LayoutKind>,
+    /// The review file (default: the `<stem>.review.csv` sidecar, created by the first label).
+    pub review: Option<PathBuf>,
 }
 
 impl LoadRequest {
@@ -44,6 +46,10 @@ impl LoadRequest {
                 .result
                 .clone()
                 .map_or(ResultChoice::Sidecar, ResultChoice::File),
+            review: self
+                .review
+                .clone()
+                .map_or(ReviewChoice::Sidecar, ReviewChoice::File),
         }
     }
 }
@@ -331,6 +337,41 @@ pub enum Colouring {
     Label,
 }
 
+/// An answer of the review mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReviewAnswer {
+    /// The focused episode is expert (key E).
+    Expert,
+    /// It is not (key N).
+    NotExpert,
+    /// No answer; the next (key S).
+    Skip,
+}
+
+/// One step of the review history, for undo.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReviewStep {
+    /// The episode (dataset index).
+    pub episode: usize,
+    /// Its label before the step (a skip changes none).
+    pub before: Option<bool>,
+    /// Whether the step was a skip.
+    pub skip: bool,
+}
+
+/// The review mode: the queue of episodes whose label would help most, and what was answered.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReviewState {
+    /// Whether the mode is on (its keys active, the queue's head focused and playing).
+    pub active: bool,
+    /// Unreviewed, unskipped episodes, most useful first ([`sift::selection::review_queue`]).
+    pub queue: Vec<usize>,
+    /// Episodes skipped in this session (back in the queue after an undo).
+    pub skipped: std::collections::BTreeSet<usize>,
+    /// Label changes and skips, oldest first (U undoes the last).
+    pub history: Vec<ReviewStep>,
+}
+
 /// Everything the views render.
 pub struct AppState {
     /// The dataset, once loaded.
@@ -361,6 +402,8 @@ pub struct AppState {
     pub log: Vec<LogLine>,
     /// Screen position of theta on the confidence plot, updated each frame (tests drag it).
     pub theta_handle: Option<ThetaHandle>,
+    /// The review mode.
+    pub review: ReviewState,
 }
 
 /// Where the confidence plot maps theta on screen.
@@ -403,11 +446,47 @@ impl Default for AppState {
             open_path: String::new(),
             log: Vec::new(),
             theta_handle: None,
+            review: ReviewState::default(),
         }
     }
 }
 
 impl AppState {
+    /// Recomputes the review queue from the scores, theta and labels (when the mode is on).
+    /// Without scores the episodes are asked from the median return outwards.
+    pub fn refresh_review_queue(&mut self) {
+        let Some(data) = &self.data else {
+            self.review.queue.clear();
+            return;
+        };
+        let mut asked = data.reviewed.clone();
+        asked.extend(self.review.skipped.iter().map(|&e| (e, false)));
+        self.review.queue = match &data.confidence {
+            Some(c) => {
+                // The spread was measured on the result's statistic only.
+                let uncertainty = data
+                    .uncertainty
+                    .as_deref()
+                    .filter(|_| data.filter.as_ref().map(|f| f.statistic) == Some(data.statistic));
+                sift::selection::review_queue(c, uncertainty, self.theta, &asked)
+            }
+            None => {
+                let q = sift::filter::fusion::quantiles(&data.returns);
+                sift::selection::review_queue(&q, None, 0.5, &asked)
+            }
+        };
+    }
+
+    /// The rule the queue follows, in words.
+    pub fn review_rule(&self) -> &'static str {
+        match self.data.as_ref().and_then(|d| d.confidence.as_ref()) {
+            Some(_) => sift::selection::REVIEW_QUEUE_RULE,
+            None => {
+                "no scores yet: from the median return outwards (run the filter for a better queue)"
+            }
+        }
+    }
+
     /// Recomputes the selection and everything derived from it (the theta-drag hot path).
     pub fn recompute(&mut self) {
         if let Some(data) = &self.data {
@@ -503,10 +582,19 @@ pub enum Command {
     AdaptiveTheta,
     /// Apply theta_conf to another statistic of p(expert), keeping the number selected.
     SetStatistic(Statistic),
-    /// Force an episode in (`Some(true)`), out (`Some(false)`) or back to the threshold (`None`).
+    /// Label an episode expert (`Some(true)`: selected whatever its score), not expert
+    /// (`Some(false)`: never selected) or unreviewed (`None`), and write the review file.
     SetOverride(usize, Option<bool>),
-    /// Drop every override.
+    /// Drop every review label (undoable one by one).
     ClearOverrides,
+    /// Start the review mode: focus and play the queue's first episode.
+    StartReview,
+    /// Leave the review mode (the labels stay).
+    StopReview,
+    /// Answer for the focused episode and go on to the next in the queue.
+    Review(ReviewAnswer),
+    /// Undo the last review step and focus its episode.
+    UndoReview,
     /// Sort the table by a column (a second click flips the direction).
     SortBy(SortColumn),
     /// Focus an episode.

@@ -74,7 +74,9 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 header.col(|ui| sort_header(ui, state, c, title, out));
             }
             header.col(|ui| {
-                ui.strong("override");
+                ui.strong("review").on_hover_text(
+                    "Your label: expert (always selected), not (never), or none (the score decides)",
+                );
             });
         })
         .body(|body| {
@@ -145,9 +147,9 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 row.col(|ui| {
                     let current = state.overrides.get(&e).copied();
                     for (value, text) in [
-                        (None, "auto"),
-                        (Some(true), "include"),
-                        (Some(false), "exclude"),
+                        (None, "–"),
+                        (Some(true), "expert"),
+                        (Some(false), "not"),
                     ] {
                         if ui.selectable_label(current == value, text).clicked() && current != value
                         {

@@ -54,6 +54,17 @@ fn loaded_sample() -> Harness<'static, SiftApp> {
     h
 }
 
+/// The sample with its review labels kept in `review` (never beside the shipped sample).
+fn loaded_sample_reviewing(review: &Path) -> Harness<'static, SiftApp> {
+    let mut h = harness(Some(LoadRequest {
+        dataset: sample(),
+        review: Some(review.to_path_buf()),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h, "the sample to load", |a| a.state.data.is_some());
+    h
+}
+
 /// A fresh app on the sample with `result` instead of its shipped one, once loaded.
 fn reopen_sample_with(result: PathBuf) -> Harness<'static, SiftApp> {
     let mut h = harness(Some(LoadRequest {
@@ -218,8 +229,10 @@ fn dragging_theta_on_the_plot_updates_everything_in_the_same_frame() {
 }
 
 #[test]
-fn overrides_and_table_sorting() {
-    let mut h = loaded_sample();
+fn review_labels_and_table_sorting() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("sample.review.csv");
+    let mut h = loaded_sample_reviewing(&review);
     h.state_mut().push(Command::SetTheta(1.0));
     h.run_steps(2);
     assert_eq!(h.state().state.selection.summary.episodes, 0);
@@ -228,6 +241,9 @@ fn overrides_and_table_sorting() {
     h.run_steps(2);
     assert!(h.state().state.selection.mask[5]);
     assert_eq!(h.state().state.selection.summary.episodes, 1);
+    // The label is in the review file at once.
+    let written = std::fs::read_to_string(&review).unwrap();
+    assert_eq!(written, "episode,is_expert\n5,1\n");
     // Sort by the mean confidence, best first.
     h.get_by_label("mean p").click();
     h.run_steps(2);
@@ -321,19 +337,167 @@ fn cancelling_an_export_leaves_nothing_at_the_target() {
 fn saving_the_selection_keeps_theta_and_overrides() {
     let dir = tempfile::tempdir().unwrap();
     let saved = dir.path().join("mine.json");
-    let mut h = loaded_sample();
+    let mut h = loaded_sample_reviewing(&dir.path().join("first.review.csv"));
     h.state_mut().push(Command::SetTheta(0.9));
     h.state_mut().push(Command::SetOverride(2, Some(true)));
     h.state_mut().push(Command::SaveResult(saved.clone()));
     h.run_steps(2);
     let before = h.state().state.selection.mask.clone();
     assert!(sift::formats::result::steps_sidecar(&saved).is_file());
-    // Reopen the dataset with the saved result.
-    let h2 = reopen_sample_with(saved);
+    // Reopen the dataset with the saved result (and another, empty review file): the result's
+    // overrides become review labels.
+    let mut h2 = harness(Some(LoadRequest {
+        dataset: sample(),
+        result: Some(saved),
+        review: Some(dir.path().join("second.review.csv")),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h2, "the reload", |a| a.state.data.is_some());
     let app = h2.state();
     assert_eq!(app.state.theta, 0.9);
     assert_eq!(app.state.overrides.get(&2), Some(&true));
+    assert_eq!(
+        app.state.data.as_ref().unwrap().reviewed.get(&2),
+        Some(&true)
+    );
     assert_eq!(app.state.selection.mask, before);
+    assert!(
+        !dir.path().join("second.review.csv").exists(),
+        "opening writes nothing"
+    );
+}
+
+#[test]
+fn the_review_keys_label_skip_and_undo_and_write_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("sample.review.csv");
+    let mut h = loaded_sample_reviewing(&review);
+    h.get_by_label("Start review").click();
+    h.run_steps(2);
+    let app = h.state();
+    assert!(app.state.review.active);
+    let queue = app.state.review.queue.clone();
+    assert_eq!(queue.len(), 40);
+    // The queue's head is focused and playing.
+    let first = queue[0];
+    assert_eq!(app.state.playback.episode, Some(first));
+    assert!(app.state.playback.playing);
+    // The queue's order: closest to theta in units of uncertainty.
+    let data = app.state.data.as_ref().unwrap();
+    let c = data.confidence.as_ref().unwrap();
+    let u = data.uncertainty.as_ref().unwrap();
+    let margin = |e: usize| (c[e] - app.state.theta).abs() / (u[e] + 0.01);
+    assert!(queue.windows(2).all(|w| margin(w[0]) <= margin(w[1])));
+    // E: expert, and on to the next.
+    h.key_press(egui::Key::E);
+    h.run_steps(2);
+    let second = h.state().state.playback.episode.unwrap();
+    assert_ne!(second, first);
+    assert!(
+        h.state().state.selection.mask[first],
+        "a reviewed expert is selected"
+    );
+    // N: not expert.
+    h.key_press(egui::Key::N);
+    h.run_steps(2);
+    assert!(
+        !h.state().state.selection.mask[second],
+        "a reviewed non-expert is not"
+    );
+    let third = h.state().state.playback.episode.unwrap();
+    // S: skipped, no label.
+    h.key_press(egui::Key::S);
+    h.run_steps(2);
+    let data = h.state().state.data.as_ref().unwrap();
+    assert_eq!(data.reviewed.len(), 2);
+    assert!(!data.reviewed.contains_key(&third));
+    assert!(!h.state().state.review.queue.contains(&third));
+    let mut lines: Vec<String> = std::fs::read_to_string(&review)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    lines.sort();
+    let mut expect = vec![
+        "episode,is_expert".to_string(),
+        format!("{first},1"),
+        format!("{second},0"),
+    ];
+    expect.sort();
+    assert_eq!(lines, expect);
+    assert!(
+        h.query_by_label_contains("2 reviewed: 1 expert, 1 not")
+            .is_some()
+    );
+    // U undoes the skip (the episode is back, focused), then the N.
+    h.key_press(egui::Key::U);
+    h.run_steps(2);
+    assert_eq!(h.state().state.playback.episode, Some(third));
+    assert!(h.state().state.review.queue.contains(&third));
+    h.key_press(egui::Key::U);
+    h.run_steps(2);
+    assert_eq!(h.state().state.playback.episode, Some(second));
+    let data = h.state().state.data.as_ref().unwrap();
+    assert_eq!(data.reviewed.len(), 1);
+    assert_eq!(
+        std::fs::read_to_string(&review).unwrap(),
+        format!("episode,is_expert\n{first},1\n")
+    );
+    // Outside the mode N steps through the table again and E does nothing.
+    h.get_by_label("Stop review").click();
+    h.run_steps(2);
+    h.key_press(egui::Key::E);
+    h.run_steps(2);
+    assert_eq!(h.state().state.data.as_ref().unwrap().reviewed.len(), 1);
+}
+
+#[test]
+fn retraining_with_the_labels_honours_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("sample.review.csv");
+    // Label the top episode by return not expert and the bottom one expert: the run must
+    // select by the labels whatever the scores say.
+    let returns = {
+        let h = loaded_sample();
+        h.state().state.data.as_ref().unwrap().returns.clone()
+    };
+    let order = sift::filter::top_fraction(&returns, 1.0 / 40.0);
+    let best = order[0];
+    let worst = (0..40)
+        .min_by(|&a, &b| returns[a].total_cmp(&returns[b]))
+        .unwrap();
+    std::fs::write(
+        &review,
+        format!("episode,is_expert,note\n{best},0,odd\n{worst},1,\n"),
+    )
+    .unwrap();
+    let mut h = loaded_sample_reviewing(&review);
+    let mut form = h.state().state.filter_form.clone();
+    form.max_turns = 2;
+    form.epochs = 2;
+    h.state_mut().push(Command::EditFilter(form));
+    h.run_steps(2);
+    h.get_by_label("Retrain with my labels").click();
+    h.step();
+    run_until(&mut h, "the retrain", |a| {
+        a.filter.is_none()
+            && a.state
+                .data
+                .as_ref()
+                .unwrap()
+                .filter
+                .as_ref()
+                .is_some_and(|f| f.review.is_some())
+    });
+    let app = h.state();
+    let f = app.state.data.as_ref().unwrap().filter.as_ref().unwrap();
+    let r = f.review.as_ref().unwrap();
+    assert_eq!((r.experts, r.not_experts), (1, 1));
+    assert!(f.episodes[best].reviewed && !f.episodes[best].selected);
+    assert!(f.episodes[worst].reviewed && f.episodes[worst].selected);
+    assert!(!app.state.selection.mask[best] && app.state.selection.mask[worst]);
+    // A run reads the review file and leaves it as it was.
+    assert!(std::fs::read_to_string(&review).unwrap().contains("odd"));
 }
 
 #[test]

@@ -27,6 +27,9 @@ pub enum BenchCommand {
     Select(SelectArgs),
     /// Export every (or every other) episode of a dataset and report MB/s written.
     Export(ExportBenchArgs),
+    /// A simulated analyst labels the review queue from ground truth, K a round, and the
+    /// filter retrains: one JSON line a round (accuracy against labels, queue or random order).
+    Review(super::review_bench::ReviewBenchArgs),
     /// Seeded corruption campaign against every reader; counts outcomes, fails on a panic or crash.
     Corrupt(super::corrupt::CorruptArgs),
 }
@@ -381,6 +384,7 @@ fn dir_size(path: &std::path::Path) -> u64 {
 pub fn run(cmd: &BenchCommand) -> Result<ExitCode> {
     match cmd {
         BenchCommand::Corrupt(args) => return super::corrupt::run(args),
+        BenchCommand::Review(args) => return super::review_bench::run(args),
         BenchCommand::Tile(args) => {
             let src = formats::read(&args.src, &ReadOptions::default())?;
             let tiled = Tiled::to_transitions(&src, args.transitions);

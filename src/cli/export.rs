@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::Args;
 
 use sift::export::{ExportFormat, ExportRequest};
-use sift::workspace::{OpenRequest, ResultChoice, Workspace};
+use sift::workspace::{OpenRequest, ResultChoice, ReviewChoice, Workspace};
 
 use super::common::{DatasetArgs, FormatArg};
 
@@ -41,6 +41,8 @@ pub fn run(args: &ExportArgs) -> Result<ExitCode> {
         read: args.data.read_options(),
         labels: args.labels.clone(),
         result: ResultChoice::File(args.result.clone()),
+        // The result's selection already holds the review's labels.
+        review: ReviewChoice::Without,
     };
     let ws = Workspace::open(&request, &|_| {})?;
     for w in &ws.warnings {

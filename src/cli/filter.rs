@@ -10,8 +10,8 @@ use clap::{Args, ValueEnum};
 use sift::filter::{self, EpochSize, Progress, Statistic};
 use sift::selection::{Confusion, RankingQuality};
 use sift::workspace::{
-    FilterOptions, NegativeKinds, OpenRequest, Recipe, ResultChoice, SeedChoice, ThresholdChoice,
-    Workspace,
+    FilterOptions, NegativeKinds, OpenRequest, Recipe, ResultChoice, ReviewChoice, SeedChoice,
+    ThresholdChoice, Workspace,
 };
 
 use super::common::DatasetArgs;
@@ -59,6 +59,13 @@ impl From<StatisticArg> for Statistic {
     }
 }
 
+/// Where the seed positives come from, besides the return rules.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SeedFromArg {
+    /// The episodes the review calls expert.
+    Review,
+}
+
 /// A named set of settings; the other flags change it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RecipeArg {
@@ -74,6 +81,16 @@ pub enum RecipeArg {
     /// Sift's, measured best on the push sets (docs/RESULTS.md): the episode's min p >= 0.01,
     /// real negatives beside the winners' kinds, the positives grow at most x2 a turn.
     Sift,
+}
+
+impl From<RecipeArg> for Recipe {
+    fn from(r: RecipeArg) -> Self {
+        match r {
+            RecipeArg::Robust => Recipe::Robust,
+            RecipeArg::Paper => Recipe::Paper,
+            RecipeArg::Sift => Recipe::Sift,
+        }
+    }
 }
 
 /// Arguments of `sift filter`.
@@ -103,8 +120,22 @@ pub struct FilterArgs {
     #[arg(long, default_value_t = 0.10)]
     seed_top: f64,
     /// Seed positives by the winners' reward rule instead of the top fraction.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "seed_from")]
     seed_reward_rule: bool,
+    /// Seed positives from the review's experts alone (chosen by itself when every return is
+    /// the same: data without a usable reward).
+    #[arg(long, value_enum)]
+    seed_from: Option<SeedFromArg>,
+    /// The analyst's review labels (`episode,is_expert`; a subset of a labels file will do):
+    /// reviewed experts are positives and reviewed non-experts real negatives in every turn,
+    /// each reviewed episode's selection is its label, and with the default recipe the labels
+    /// choose the fused rank's weight and threshold. Default: `<stem>.review.csv` beside the
+    /// dataset, when it exists.
+    #[arg(long, conflicts_with = "no_review")]
+    review: Option<PathBuf>,
+    /// Ignore the review file beside the dataset.
+    #[arg(long)]
+    no_review: bool,
     /// Kinds of synthetic negatives.
     #[arg(long, value_enum, default_value = "winners")]
     negatives: NegativesArg,
@@ -137,7 +168,7 @@ pub struct FilterArgs {
     #[arg(long)]
     ensemble: Option<usize>,
     /// Cross-fitting folds of episodes: each fold's episodes are scored by a classifier
-    /// trained on the other folds (default: the recipe's; robust 2, paper and sift 1 = none).
+    /// trained on the other folds (default 1: none).
     #[arg(long)]
     folds: Option<usize>,
     /// Arithmetic of the network's matrix products: bf16 operands with f32 sums on Intel AMX
@@ -191,16 +222,12 @@ impl FilterArgs {
     /// The flags as overrides of the recipe.
     fn options(&self) -> FilterOptions {
         FilterOptions {
-            recipe: match self.recipe {
-                RecipeArg::Robust => Recipe::Robust,
-                RecipeArg::Paper => Recipe::Paper,
-                RecipeArg::Sift => Recipe::Sift,
-            },
+            recipe: self.recipe.into(),
             seed: Some(self.seed),
-            seed_rule: Some(if self.seed_reward_rule {
-                SeedChoice::RewardRule
-            } else {
-                SeedChoice::TopFraction(self.seed_top)
+            seed_rule: Some(match (self.seed_from, self.seed_reward_rule) {
+                (Some(SeedFromArg::Review), _) => SeedChoice::Reviewed,
+                (None, true) => SeedChoice::RewardRule,
+                (None, false) => SeedChoice::TopFraction(self.seed_top),
             }),
             negatives: Some(match self.negatives {
                 NegativesArg::Winners => NegativeKinds::Winners,
@@ -236,13 +263,28 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         read: args.data.read_options(),
         labels: args.labels.clone(),
         result: ResultChoice::Without,
+        review: match (&args.review, args.no_review) {
+            (Some(p), _) => ReviewChoice::File(p.clone()),
+            (None, true) => ReviewChoice::Without,
+            (None, false) => ReviewChoice::Sidecar,
+        },
     };
+    if let Some(p) = &args.review
+        && !p.is_file()
+    {
+        return Err(sift::SiftError::NotFound { path: p.clone() }.into());
+    }
     let ws = Workspace::open(&request, &|_| {})?;
     let ds = &*ws.ds;
     let config = args.options().config(ds.layout().task)?;
+    let review = ws.review_labels();
+    if let Some(source) = &review.source {
+        let (experts, not_experts) = review.counts();
+        outln!("review {source}: {experts} expert, {not_experts} not expert");
+    }
     let bar = super::common::progress_bar("filter");
     let cancel = AtomicBool::new(false);
-    let outcome = filter::run(ds, &config, &cancel, &mut |p| match p {
+    let outcome = filter::run_reviewed(ds, &config, &review, &cancel, &mut |p| match p {
         Progress::Turn { turn, n_positive } => {
             bar.set_message(format!("turn {turn}: {n_positive} positives"));
             bar.set_position(0);
@@ -307,6 +349,21 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             "{}",
             confusion_line(&Confusion::of(&selected, expert), "sift")
         );
+        if !review.labels.is_empty() {
+            // The reviewed episodes are right by construction: what the labels taught shows
+            // on the others.
+            let (sel, exp): (Vec<bool>, Vec<bool>) = selected
+                .iter()
+                .zip(expert)
+                .enumerate()
+                .filter(|(e, _)| !review.labels.contains_key(e))
+                .map(|(_, (&s, &x))| (s, x))
+                .unzip();
+            outln!(
+                "{}",
+                confusion_line(&Confusion::of(&sel, &exp), "unreviewed")
+            );
+        }
         outln!(
             "{}",
             confusion_line(

@@ -21,6 +21,7 @@ mod filter;
 mod inspect;
 #[cfg(feature = "rerun")]
 mod rerun;
+mod review_bench;
 mod train_bc;
 mod validate;
 #[cfg(feature = "app")]
@@ -115,6 +116,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             dataset: None,
             result: None,
             labels: None,
+            review: None,
             layout: None,
             screenshot: None,
             size: None,

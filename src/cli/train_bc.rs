@@ -10,7 +10,7 @@ use clap::{Args, ValueEnum};
 
 use sift::bc::{self, BcConfig, BcProgress, PhaseConfig, PhaseLength, Provenance, TrainingRecord};
 use sift::formats::{self, Overwrite};
-use sift::workspace::{OpenRequest, ResultChoice, TrainingSelection, Workspace};
+use sift::workspace::{OpenRequest, ResultChoice, ReviewChoice, TrainingSelection, Workspace};
 
 use super::common::DatasetArgs;
 
@@ -109,6 +109,8 @@ pub fn run(args: &TrainBcArgs) -> Result<ExitCode> {
             .result
             .clone()
             .map_or(ResultChoice::Without, ResultChoice::File),
+        // The result's selection already holds the review's labels.
+        review: ReviewChoice::Without,
     };
     let ws = Workspace::open(&request, &|_| {})?;
     for w in &ws.warnings {

@@ -20,6 +20,10 @@ pub struct ViewArgs {
     #[arg(long)]
     pub labels: Option<PathBuf>,
     /// Use this observation layout instead of detecting it.
+    /// The review file the app's labels are kept in (default: `<stem>.review.csv` beside the
+    /// dataset, created by the first label).
+    #[arg(long)]
+    pub review: Option<PathBuf>,
     #[arg(long, value_enum)]
     pub layout: Option<super::common::LayoutArg>,
     /// Render once loaded, save a PNG here and exit (works under Xvfb).
@@ -61,6 +65,7 @@ pub fn run(args: &ViewArgs) -> Result<ExitCode> {
             result: args.result.clone(),
             labels: args.labels.clone(),
             layout: args.layout.map(super::common::LayoutArg::kind),
+            review: args.review.clone(),
         }),
         screenshot: args.screenshot.clone(),
         size: args.size,

@@ -7,6 +7,7 @@
 pub mod checks;
 pub mod labels;
 pub mod layout;
+pub mod review;
 pub mod source;
 pub mod stats;
 

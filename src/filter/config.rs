@@ -33,6 +33,9 @@ pub enum SeedRule {
         /// Maximum mean reward over them.
         first_max: f64,
     },
+    /// The episodes an analyst reviewed as expert (a review file), nothing else: for data
+    /// without a usable reward. The run chooses it by itself when every return is the same.
+    Reviewed,
 }
 
 impl SeedRule {

@@ -15,6 +15,10 @@
 //!   `posterior >= 0.5` (the mean of max(posterior, 1 - posterior)): label-free, and only as
 //!   good as the model (two classes, one Gaussian each per view).
 //!
+//! - [`calibrate`]: with an analyst's review labels, the classifier's weight and the threshold
+//!   of the fused rank that put the fewest reviewed episodes on the wrong side, changing the
+//!   unreviewed fusion least.
+//!
 //! Every step is deterministic (no randomness; ties by index).
 
 use serde::{Deserialize, Serialize};
@@ -84,9 +88,14 @@ pub fn fused_quantiles(returns: &[f64], classifier: &[f64]) -> Vec<f64> {
         .zip(classifier)
         .map(|(a, b)| a + b)
         .collect();
-    let n = sum.len().max(1) as f64;
+    quantiles(&sum)
+}
+
+/// Each value's mid-rank quantile `(rank + 0.5) / n` in (0, 1) (ties shared).
+pub fn quantiles(values: &[f64]) -> Vec<f64> {
+    let n = values.len().max(1) as f64;
     // The rank scores are ln(q / (1 - q)) of the quantiles: invert.
-    rank_scores(&sum)
+    rank_scores(values)
         .into_iter()
         .map(|z| {
             let q = 1.0 / (1.0 + (-z).exp());
@@ -94,6 +103,101 @@ pub fn fused_quantiles(returns: &[f64], classifier: &[f64]) -> Vec<f64> {
             ((q * n - 0.5).round() + 0.5) / n
         })
         .collect()
+}
+
+/// [`fused_quantiles`] with the classifier weighted `classifier_weight` in [0, 1] and the
+/// return `1 - classifier_weight` (0.5: the same ranks as the equal sum).
+pub fn weighted_fused_quantiles(
+    returns: &[f64],
+    classifier: &[f64],
+    classifier_weight: f64,
+) -> Vec<f64> {
+    if classifier_weight == EQUAL_WEIGHT {
+        return fused_quantiles(returns, classifier);
+    }
+    let sum: Vec<f64> = rank_scores(returns)
+        .iter()
+        .zip(classifier)
+        .map(|(a, b)| (1.0 - classifier_weight) * a + classifier_weight * b)
+        .collect();
+    quantiles(&sum)
+}
+
+/// The classifier's weight of the unreviewed fusion.
+pub const EQUAL_WEIGHT: f64 = 0.5;
+
+/// The classifier weights a review chooses among: 0 (the return alone) to 1 (the classifier
+/// alone) in steps of 0.1.
+pub const CLASSIFIER_WEIGHTS: [f64; 11] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+
+/// The fusion an analyst's labels choose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// The classifier's weight in the fused rank (the return's is 1 minus it).
+    pub classifier_weight: f64,
+    /// The threshold on the weighted fused quantile.
+    pub theta: f64,
+    /// Reviewed episodes that this weight and threshold put on the wrong side.
+    pub errors: usize,
+}
+
+/// The weight and threshold of the fused rank that agree best with the reviewed episodes
+/// (`(index, is_expert)`, indices into `returns`): the fewest reviewed episodes on the wrong
+/// side, then the fewest (reviewed expert, reviewed non-expert) pairs in the wrong order, then
+/// the least change from the unreviewed fusion (weight 0.5, the top half), so labels that the
+/// default already gets right change nothing. Reviewed episodes are few and near the
+/// threshold (the review queue asks those), so they say where the boundary runs and which
+/// evidence to trust there; they select themselves anyway.
+pub fn calibrate(returns: &[f64], classifier: &[f64], reviewed: &[(usize, bool)]) -> Calibration {
+    let mut best = Calibration {
+        classifier_weight: EQUAL_WEIGHT,
+        theta: 0.5,
+        errors: 0,
+    };
+    let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
+    let reviewed: Vec<(usize, bool)> = reviewed
+        .iter()
+        .copied()
+        .filter(|&(e, _)| e < returns.len())
+        .collect();
+    for &w in &CLASSIFIER_WEIGHTS {
+        let q = weighted_fused_quantiles(returns, classifier, w);
+        // Pairs of a reviewed expert and a reviewed non-expert that this weight orders wrong.
+        let discordant = reviewed
+            .iter()
+            .filter(|&&(_, x)| x)
+            .map(|&(a, _)| {
+                reviewed
+                    .iter()
+                    .filter(|&&(b, x)| !x && q[b] >= q[a])
+                    .count()
+            })
+            .sum::<usize>();
+        // A threshold at 0.5 or at any episode's quantile (the ones that change a selection).
+        let mut thetas: Vec<f64> = q.iter().copied().chain([0.5]).collect();
+        thetas.sort_by(f64::total_cmp);
+        thetas.dedup();
+        for &theta in &thetas {
+            let errors = reviewed
+                .iter()
+                .filter(|&&(e, expert)| (q[e] >= theta) != expert)
+                .count();
+            let change = (w - EQUAL_WEIGHT).abs() + (theta - 0.5).abs();
+            let key = (errors, discordant, change);
+            let better = key.0 < best_key.0
+                || (key.0 == best_key.0 && key.1 < best_key.1)
+                || (key.0 == best_key.0 && key.1 == best_key.1 && key.2 < best_key.2 - 1e-12);
+            if better {
+                best = Calibration {
+                    classifier_weight: w,
+                    theta,
+                    errors,
+                };
+                best_key = key;
+            }
+        }
+    }
+    best
 }
 
 /// `(x - mean) / sd` of each value (all 0 for a constant view): the mixture is fitted on the

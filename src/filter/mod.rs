@@ -4,10 +4,11 @@
 //!
 //! The paper's and the winners' recipe with a fixed or adaptive threshold, Sift's
 //! (`workspace::Recipe::Sift`: the episode's min p, real negatives, a growth cap), and the
-//! default (`workspace::Recipe::Robust`: cross-fitted classifiers whose p statistics are fused
-//! with the return by a label-free mixture fit, [`fusion`]). Every run reports per-episode
-//! uncertainty and label-free diagnostics. The run is pure, seeded and cancellable, and
-//! reports progress through a callback.
+//! default (`workspace::Recipe::Robust`: Sift's loop, then the rank of the return fused with
+//! the classifier's, [`fusion`]). Every run reports per-episode uncertainty and label-free
+//! diagnostics. An analyst's review labels ([`ReviewLabels`]) are positives and negatives in
+//! every turn, select themselves, and choose the fusion's weight and threshold. The run is
+//! pure, seeded and cancellable, and reports progress through a callback.
 
 pub mod config;
 pub mod fusion;
@@ -17,6 +18,6 @@ pub use config::{
     EpochSize, FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold,
 };
 pub use run::{
-    Diagnostics, EpisodeScore, FilterOutcome, FilterResult, Progress, SelectionEntry, TurnSummary,
-    adaptive_threshold, run, top_fraction,
+    Diagnostics, EpisodeScore, FilterOutcome, FilterResult, Progress, ReviewLabels, ReviewRecord,
+    SelectionEntry, TurnSummary, adaptive_threshold, run, run_reviewed, top_fraction,
 };

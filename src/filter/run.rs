@@ -9,7 +9,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
-use super::fusion::{Fit, ViewSeparation, fused_quantiles, rank_scores, standardise};
+use super::fusion::{
+    Calibration, EQUAL_WEIGHT, Fit, ViewSeparation, calibrate, rank_scores, standardise,
+    weighted_fused_quantiles,
+};
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
 use crate::dataset::stats::episode_stats;
@@ -95,6 +98,10 @@ pub struct EpisodeScore {
     pub uncertainty: f64,
     /// Whether the final turn selected it.
     pub selected: bool,
+    /// Whether an analyst reviewed it (then `selected` is their label, whatever the scores).
+    /// Absent when not.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub reviewed: bool,
 }
 
 impl EpisodeScore {
@@ -145,6 +152,9 @@ pub struct FilterResult {
     /// What the run says of itself without labels (absent in files written before it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Diagnostics>,
+    /// The review labels the run honoured (absent without).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub review: Option<ReviewRecord>,
     /// Manual include (true) / exclude (false) decisions of an analyst, applied after the
     /// threshold; `selected` above already includes them. Absent when there are none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -192,6 +202,40 @@ pub struct Diagnostics {
     pub drifted: bool,
 }
 
+/// An analyst's labels for a run: reviewed experts are positives in every turn, reviewed
+/// non-experts real negatives in every turn, and each reviewed episode's selection is its
+/// label.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReviewLabels {
+    /// Where they came from (recorded in the result), if from a file.
+    pub source: Option<String>,
+    /// By dataset episode (0-based in the dataset as loaded).
+    pub labels: std::collections::BTreeMap<usize, bool>,
+}
+
+impl ReviewLabels {
+    /// Reviewed experts and non-experts.
+    pub fn counts(&self) -> (usize, usize) {
+        let experts = self.labels.values().filter(|&&v| v).count();
+        (experts, self.labels.len() - experts)
+    }
+}
+
+/// What RESULT.json records of the review a run honoured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReviewRecord {
+    /// The review file, if the labels came from one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// Episodes reviewed as expert.
+    pub experts: usize,
+    /// Episodes reviewed as not expert.
+    pub not_experts: usize,
+    /// The fused rank's weight and threshold the labels chose (the default recipe only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
+}
+
 /// One episode's selection as a file stores it (a file index).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SelectionEntry {
@@ -216,8 +260,20 @@ pub fn top_fraction(returns: &[f64], fraction: f64) -> Vec<usize> {
     top
 }
 
-fn seed_episodes(ds: &Dataset, returns: &[f64], rule: &SeedRule) -> Vec<usize> {
+fn seed_episodes(
+    ds: &Dataset,
+    returns: &[f64],
+    rule: &SeedRule,
+    review: &ReviewLabels,
+) -> Vec<usize> {
+    // Without a usable reward (every return the same) a return seed would be arbitrary: the
+    // reviewed experts are the only evidence of what an expert does.
+    let usable_reward = returns.iter().any(|&r| r != returns[0]);
+    if !usable_reward && review.counts().0 > 0 {
+        return reviewed_experts(review);
+    }
     match *rule {
+        SeedRule::Reviewed => reviewed_experts(review),
         SeedRule::TopFraction { fraction } => top_fraction(returns, fraction),
         SeedRule::RewardRule {
             last_steps,
@@ -240,6 +296,24 @@ fn seed_episodes(ds: &Dataset, returns: &[f64], rule: &SeedRule) -> Vec<usize> {
             .map(|(i, _)| i)
             .collect(),
     }
+}
+
+fn reviewed_experts(review: &ReviewLabels) -> Vec<usize> {
+    review
+        .labels
+        .iter()
+        .filter(|&(_, &v)| v)
+        .map(|(&e, _)| e)
+        .collect()
+}
+
+/// `positives` with every reviewed expert in and every reviewed non-expert out (ascending).
+fn with_review(mut positives: Vec<usize>, review: &ReviewLabels) -> Vec<usize> {
+    positives.retain(|e| review.labels.get(e) != Some(&false));
+    positives.extend(reviewed_experts(review));
+    positives.sort_unstable();
+    positives.dedup();
+    positives
 }
 
 /// A uniform random action at least `min_distance` from `true_action` (a few tries, then the
@@ -371,6 +445,7 @@ fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<EpisodeScore> {
                 fused: None,
                 uncertainty: 0.0,
                 selected: false,
+                reviewed: false,
             }
         })
         .collect()
@@ -632,7 +707,25 @@ pub fn run(
     cancel: &AtomicBool,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<FilterOutcome> {
-    crate::nn::on_worker_thread(|| run_on_pool(ds, config, cancel, progress))
+    run_reviewed(ds, config, &ReviewLabels::default(), cancel, progress)
+}
+
+/// [`run`] honouring an analyst's review labels (see [`ReviewLabels`]): with none, the same
+/// run.
+pub fn run_reviewed(
+    ds: &Dataset,
+    config: &FilterConfig,
+    review: &ReviewLabels,
+    cancel: &AtomicBool,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<FilterOutcome> {
+    if let Some((&e, _)) = review.labels.range(ds.n_episodes()..).next() {
+        return Err(SiftError::InvalidArgument(format!(
+            "reviewed episode {e} is not in the dataset ({} episodes)",
+            ds.n_episodes()
+        )));
+    }
+    crate::nn::on_worker_thread(|| run_on_pool(ds, config, review, cancel, progress))
 }
 
 /// The views of the mixture fit, in its order (the return first: it names the expert class).
@@ -681,8 +774,8 @@ fn classifier_fit_view(scores: &[EpisodeScore]) -> Vec<f64> {
 }
 
 /// Sets each episode's fused rank from the return and its classifier scores.
-fn set_fused(scores: &mut [EpisodeScore], returns: &[f64]) {
-    let fused = fused_quantiles(returns, &classifier_view(scores));
+fn set_fused(scores: &mut [EpisodeScore], returns: &[f64], classifier_weight: f64) {
+    let fused = weighted_fused_quantiles(returns, &classifier_view(scores), classifier_weight);
     for (s, q) in scores.iter_mut().zip(fused) {
         s.fused = Some(q);
     }
@@ -696,13 +789,15 @@ fn set_uncertainty(
     scores: &mut [EpisodeScore],
     member_scores: &[Vec<EpisodeScore>],
     returns: &[f64],
-    statistic: Statistic,
-    theta: f64,
+    (statistic, theta): (Statistic, f64),
+    classifier_weight: f64,
 ) -> f64 {
     let per_model: Vec<Vec<f64>> = member_scores
         .iter()
         .map(|m| match statistic {
-            Statistic::Fused => fused_quantiles(returns, &classifier_view(m)),
+            Statistic::Fused => {
+                weighted_fused_quantiles(returns, &classifier_view(m), classifier_weight)
+            }
             _ => m.iter().map(|s| s.statistic(statistic)).collect(),
         })
         .collect();
@@ -718,6 +813,114 @@ fn set_uncertainty(
         }
     }
     stable as f64 / scores.len().max(1) as f64
+}
+
+/// The negatives and state bounds every classifier of a run draws from.
+struct Sampling<'a> {
+    mix: NegativeMix,
+    low: &'a [f32],
+    high: &'a [f32],
+}
+
+/// Folds of the reviewed episodes for [`held_out_view`].
+const REVIEW_FOLDS: usize = 2;
+
+/// The classifier's view of every episode ([`classifier_view`] of `scores`), except that each
+/// reviewed episode's entry comes from a classifier trained without the labels of its fold of
+/// the reviewed episodes (the same positives and negatives otherwise, one classifier a fold):
+/// what the labels say of the classifier, measured on episodes it did not learn.
+#[allow(clippy::too_many_arguments)]
+fn held_out_view(
+    ds: &Dataset,
+    config: &FilterConfig,
+    sampling: &Sampling<'_>,
+    positives: &[usize],
+    scores: &[EpisodeScore],
+    review: &ReviewLabels,
+    cancel: &AtomicBool,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<Vec<f64>> {
+    let mut view = classifier_view(scores);
+    let reviewed: Vec<usize> = review.labels.keys().copied().collect();
+    let fold = deal_folds(reviewed.len(), REVIEW_FOLDS, config.seed ^ 0x2E71_E3ED);
+    let n_episodes = ds.n_episodes();
+    let fused: Vec<f64> = scores
+        .iter()
+        .map(|s| s.statistic(Statistic::Fused))
+        .collect();
+    for f in 0..REVIEW_FOLDS.min(reviewed.len()) {
+        let held: Vec<usize> = (0..reviewed.len())
+            .filter(|&i| fold[i] == f)
+            .map(|i| reviewed[i])
+            .collect();
+        let labelled = |e: usize| review.labels.contains_key(&e) && !held.contains(&e);
+        let is_expert_label = |e: usize| labelled(e) && review.labels.get(&e) == Some(&true);
+        // The positives without the held-out fold's reviewed experts, unless they were
+        // positives the loop found by itself (then they stay, as they would unreviewed).
+        let pos: Vec<usize> = positives
+            .iter()
+            .copied()
+            .filter(|e| !held.contains(e) || review.labels.get(e) != Some(&true))
+            .chain((0..n_episodes).filter(|&e| is_expert_label(e)))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect();
+        if pos.is_empty() {
+            continue;
+        }
+        let is_positive = |e: usize| pos.binary_search(&e).is_ok();
+        // The other reviewed non-experts, then the least confident unreviewed episodes.
+        let n_neg = (n_episodes as f64 * config.low_confidence_fraction).floor() as usize;
+        let mut by_rank: Vec<usize> = (0..n_episodes).collect();
+        by_rank.sort_by(|&a, &b| fused[a].total_cmp(&fused[b]).then(a.cmp(&b)));
+        let mut negatives: Vec<usize> = (0..n_episodes)
+            .filter(|&e| labelled(e) && review.labels.get(&e) == Some(&false))
+            .collect();
+        negatives.extend(
+            by_rank
+                .into_iter()
+                .filter(|&e| !is_positive(e) && !review.labels.contains_key(&e))
+                .take(n_neg),
+        );
+        let pos_rows = rows_of(ds, pos.iter().copied());
+        let neg_rows = rows_of(ds, negatives.iter().copied());
+        let other_rows = rows_of(ds, (0..n_episodes).filter(|&e| !is_positive(e)));
+        let seed = config
+            .seed
+            .wrapping_mul(1_000_003)
+            .wrapping_add(0xFE1D_0000 + f as u64);
+        let (p, _) = train_member(
+            ds,
+            config,
+            &Sampler {
+                pos_rows: &pos_rows,
+                other_rows: &other_rows,
+                neg_rows: &neg_rows,
+                low: sampling.low,
+                high: sampling.high,
+                mix: sampling.mix,
+            },
+            seed,
+            config.max_turns,
+            cancel,
+            progress,
+        )?;
+        let held_view = classifier_view(&episode_scores(ds, &p));
+        for &e in &held {
+            view[e] = held_view[e];
+        }
+    }
+    Ok(view)
+}
+
+/// Marks the reviewed episodes and makes their selection their label.
+fn apply_review(scores: &mut [EpisodeScore], review: &ReviewLabels) {
+    for (&e, &expert) in &review.labels {
+        if let Some(s) = scores.get_mut(e) {
+            s.reviewed = true;
+            s.selected = expert;
+        }
+    }
 }
 
 /// Deals the episodes into `folds` folds: a seeded shuffle, then round-robin, so the folds
@@ -753,25 +956,42 @@ fn spread(values: &[f64]) -> f64 {
 fn run_on_pool(
     ds: &Dataset,
     config: &FilterConfig,
+    review: &ReviewLabels,
     cancel: &AtomicBool,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<FilterOutcome> {
     crate::nn::flush_denormals();
     let stats = episode_stats(ds);
     let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
-    let mut positives = seed_episodes(ds, &returns, &config.seed_rule);
+    let mut positives = seed_episodes(ds, &returns, &config.seed_rule, review);
     if positives.is_empty() {
         return Err(SiftError::FilterSetting {
             setting: "seed_rule",
-            message: "the seed rule selects no episode".into(),
+            message: if config.seed_rule == SeedRule::Reviewed {
+                "seeding from the review needs at least one episode reviewed as expert".into()
+            } else {
+                "the seed rule selects no episode".into()
+            },
         });
     }
+    positives = with_review(positives, review);
     let mut theta = match config.threshold {
         Threshold::Fixed { theta } => theta,
         Threshold::Adaptive { cap } => cap,
     };
     let (low, high) = ds.layout().obs_bounds();
-    let mix = config.negatives;
+    let mut mix = config.negatives;
+    let reviewed_negatives: Vec<usize> = review
+        .labels
+        .iter()
+        .filter(|&(_, &v)| !v)
+        .map(|(&e, _)| e)
+        .collect();
+    if !reviewed_negatives.is_empty() && mix.low_confidence_transition <= 0.0 {
+        // Reviewed non-experts are real negatives in every recipe: one without them draws
+        // them as often as each of its other kinds.
+        mix.low_confidence_transition = crate::filter::config::REAL_NEGATIVE_WEIGHT;
+    }
     if mix.total_weight() <= 0.0 {
         return Err(SiftError::FilterSetting {
             setting: "negatives",
@@ -828,12 +1048,15 @@ fn run_on_pool(
         let n_neg = (n_episodes as f64 * config.low_confidence_fraction).floor() as usize;
         let mut by_rank: Vec<usize> = (0..n_episodes).collect();
         by_rank.sort_by(|&a, &b| ranking[a].total_cmp(&ranking[b]).then(a.cmp(&b)));
-        // In rank order (the order their rows are drawn from).
-        let negatives: Vec<usize> = by_rank
-            .into_iter()
-            .filter(|&e| !is_positive[e])
-            .take(n_neg)
-            .collect();
+        // The reviewed non-experts, then the least confident others in rank order (the order
+        // their rows are drawn from).
+        let mut negatives = reviewed_negatives.clone();
+        negatives.extend(
+            by_rank
+                .into_iter()
+                .filter(|&e| !is_positive[e] && !review.labels.contains_key(&e))
+                .take(n_neg),
+        );
         let members = config.ensemble.max(1);
         // Per fold: the mean p of its members (the confidences of its episodes), and every
         // member's p (the spread).
@@ -897,7 +1120,7 @@ fn run_on_pool(
             p
         };
         scores = episode_scores(ds, &step_p);
-        set_fused(&mut scores, &returns);
+        set_fused(&mut scores, &returns, EQUAL_WEIGHT);
         fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
         let statistic: Vec<f64> = scores
             .iter()
@@ -923,8 +1146,8 @@ fn run_on_pool(
                 &mut scores,
                 &recent_models,
                 &returns,
-                config.statistic,
-                theta,
+                (config.statistic, theta),
+                EQUAL_WEIGHT,
             );
             if let Some(first) = &mut first_turn {
                 first.clone_from(&scores);
@@ -935,8 +1158,8 @@ fn run_on_pool(
             &mut scores,
             &recent_models,
             &returns,
-            config.statistic,
-            theta,
+            (config.statistic, theta),
+            EQUAL_WEIGHT,
         );
         if first_turn.is_none() {
             first_turn = Some(scores.clone());
@@ -944,6 +1167,7 @@ fn run_on_pool(
         for (s, &v) in scores.iter_mut().zip(&statistic) {
             s.selected = v >= theta;
         }
+        apply_review(&mut scores, review);
         let selected: Vec<usize> = (0..n_episodes).filter(|&e| scores[e].selected).collect();
         let kept = selected.iter().filter(|&&e| is_positive[e]).count();
         let (entered, left) = (selected.len() - kept, positives.len() - kept);
@@ -980,6 +1204,7 @@ fn run_on_pool(
             Some(g) => next_positives(&selected, &statistic, positives.len(), g),
             None => selected,
         };
+        positives = with_review(positives, review);
     }
     // The loop stayed at its seed when its classifier found nothing like the seed beyond it
     // (the diagnostics say so).
@@ -992,20 +1217,62 @@ fn run_on_pool(
     // (on the lift sets, a classifier that self-trained onto weak episodes). Then the first
     // turn's classifier, which learnt the seed alone, is fused with the return instead.
     let drifted = agreement < MIN_AGREEMENT;
+    let mut calibration = None;
     if config.final_fusion && statistic != Statistic::Fused {
         if drifted && let Some(first) = first_turn.take() {
             recent_models = vec![first.clone()];
             scores = first;
-            set_fused(&mut scores, &returns);
+            set_fused(&mut scores, &returns, EQUAL_WEIGHT);
             fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
         }
         statistic = Statistic::Fused;
         theta = FUSION_THETA;
-        stability = set_uncertainty(&mut scores, &recent_models, &returns, statistic, theta);
+        let mut weight = EQUAL_WEIGHT;
+        if !review.labels.is_empty() {
+            // The labels choose how much the classifier counts and where the boundary runs.
+            let reviewed: Vec<(usize, bool)> =
+                review.labels.iter().map(|(&e, &v)| (e, v)).collect();
+            // Each reviewed episode as a classifier that did not learn its label sees it:
+            // the run's own classifier trained on it and would always agree with it.
+            let view = held_out_view(
+                ds,
+                config,
+                &Sampling {
+                    mix,
+                    low: &low,
+                    high: &high,
+                },
+                &positives,
+                &scores,
+                review,
+                cancel,
+                progress,
+            )?;
+            let c = calibrate(&returns, &view, &reviewed);
+            weight = c.classifier_weight;
+            theta = c.theta;
+            // The ranks the threshold was chosen on (the reviewed episodes select themselves
+            // whatever their rank; the others keep the run's own view).
+            for (s, q) in scores
+                .iter_mut()
+                .zip(weighted_fused_quantiles(&returns, &view, weight))
+            {
+                s.fused = Some(q);
+            }
+            calibration = Some(c);
+        }
+        stability = set_uncertainty(
+            &mut scores,
+            &recent_models,
+            &returns,
+            (statistic, theta),
+            weight,
+        );
         for s in &mut scores {
             s.selected = s.statistic(statistic) >= theta;
         }
     }
+    apply_review(&mut scores, review);
     let first = ds.origin().first_episode;
     let mut diagnostics = diagnostics(&fit, &scores, &returns, theta, statistic);
     diagnostics.stalled = stalled;
@@ -1027,6 +1294,15 @@ fn run_on_pool(
             top50: offset(top_fraction(&returns, 0.50)),
         },
         diagnostics: Some(diagnostics),
+        review: (!review.labels.is_empty()).then(|| {
+            let (experts, not_experts) = review.counts();
+            ReviewRecord {
+                file: review.source.clone(),
+                experts,
+                not_experts,
+                calibration,
+            }
+        }),
         overrides: Vec::new(),
     };
     Ok(FilterOutcome {

@@ -3,7 +3,7 @@
 //! - v1 (trifinger_rl_datasets): Zarr v2 inside LMDB — [`lmdb`] + [`zarr`];
 //! - Zarr v2 directory stores — [`zarr`] over zarrs' filesystem store;
 //! - RRC22 (rrc_2022_datasets): one HDF5 file — [`hdf5`];
-//! - labels sidecars (`<name>.labels.csv`).
+//! - labels sidecars (`<name>.labels.csv`) and review files (`<name>.review.csv`).
 //!
 //! Every writer goes through [`atomic`]: it writes beside the target under a temporary name and
 //! renames, so a reader never sees a half-written dataset.
@@ -24,6 +24,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::dataset::labels::Labels;
 use crate::dataset::layout::{ACTION_DIM, LayoutKind};
+use crate::dataset::review::Review;
 use crate::dataset::{
     Dataset, Layout, Origin, RowSource, checks, episodes_from_ends, first_non_finite,
 };
@@ -707,6 +708,26 @@ pub fn sidecar(dataset: &Path, suffix: &str) -> PathBuf {
 pub fn read_labels(path: &Path) -> Result<Labels> {
     let bytes = std::fs::read(path).map_err(|e| SiftError::io(path, "reading", e))?;
     Labels::parse(path, &bytes)
+}
+
+/// The conventional review file of a dataset: `<dir>/<stem>.review.csv`.
+pub fn review_sidecar(dataset: &Path) -> PathBuf {
+    sidecar(dataset, "review.csv")
+}
+
+/// Reads a review file; a file that does not exist yet is an empty review to be written
+/// there (the first label creates it).
+pub fn read_review(path: &Path) -> Result<Review> {
+    match std::fs::read(path) {
+        Ok(bytes) => Review::parse(path, &bytes),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Review::empty(path)),
+        Err(e) => Err(SiftError::io(path, "reading", e)),
+    }
+}
+
+/// Writes a review file atomically (a temporary sibling, then a rename over the old one).
+pub fn write_review(review: &Review) -> Result<()> {
+    write_text(&review.path, &review.to_csv(), Overwrite::Replace)
 }
 
 /// Writes a text file atomically (labels sidecars, JSON results).

@@ -18,10 +18,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::dataset::labels::Labels;
+use crate::dataset::review::Review;
 use crate::dataset::stats::episode_stats;
 use crate::dataset::{Dataset, LayoutKind, Task};
 use crate::error::{Result, SiftError};
-use crate::filter::{EpisodeScore, FilterResult, SelectionEntry, Statistic};
+use crate::filter::{EpisodeScore, FilterResult, ReviewLabels, SelectionEntry, Statistic};
 use crate::formats::result::{
     LoadedResult, SelectionFile, read_result, write_result, write_selection,
 };
@@ -42,6 +43,18 @@ pub enum ResultChoice {
     Without,
 }
 
+/// Which review file (an analyst's labels) opens with a dataset.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum ReviewChoice {
+    /// The `<stem>.review.csv` beside the dataset (created by the first label).
+    #[default]
+    Sidecar,
+    /// This file (created by the first label when it does not exist).
+    File(PathBuf),
+    /// None: no labels are read, and none can be set.
+    Without,
+}
+
 /// What to open.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct OpenRequest {
@@ -53,6 +66,8 @@ pub struct OpenRequest {
     pub labels: Option<PathBuf>,
     /// The result or selection file.
     pub result: ResultChoice,
+    /// The review file.
+    pub review: ReviewChoice,
 }
 
 /// The labels file to use: `explicit`, else the sidecar beside `dataset` when it exists.
@@ -127,6 +142,11 @@ pub struct Workspace {
     pub file_selection: Option<Vec<bool>>,
     /// The analyst's overrides the result file stores, by dataset episode.
     pub file_overrides: Overrides,
+    /// The analyst's review file (what it holds and where it is written), unless opened
+    /// without one.
+    pub review: Option<Review>,
+    /// The review labels by dataset episode: what the filter honours and the selection pins.
+    pub reviewed: Overrides,
     /// What the load noticed (shown to the user).
     pub warnings: Vec<String>,
 }
@@ -182,8 +202,21 @@ impl Workspace {
             result_path: None,
             file_selection: None,
             file_overrides: Overrides::new(),
+            review: None,
+            reviewed: Overrides::new(),
             warnings: Vec::new(),
         };
+        let review_path = match &request.review {
+            ReviewChoice::Sidecar => Some(formats::review_sidecar(&request.dataset)),
+            ReviewChoice::File(p) => Some(p.clone()),
+            ReviewChoice::Without => None,
+        };
+        if let Some(p) = review_path {
+            stage("reading the review");
+            let review = formats::read_review(&p)?;
+            ws.reviewed = review.for_dataset(&ws.ds)?;
+            ws.review = Some(review);
+        }
         let result_path = match &request.result {
             ResultChoice::Sidecar => formats::result::existing_result_sidecar(&request.dataset),
             ResultChoice::File(p) => Some(p.clone()),
@@ -340,6 +373,53 @@ impl Workspace {
         match name.rsplit_once('.') {
             Some((stem, _)) if !stem.is_empty() => stem.to_string(),
             _ => name,
+        }
+    }
+
+    /// The review labels as the filter takes them.
+    pub fn review_labels(&self) -> ReviewLabels {
+        ReviewLabels {
+            source: self
+                .review
+                .as_ref()
+                .filter(|_| !self.reviewed.is_empty())
+                .map(|r| r.path.display().to_string()),
+            labels: self.reviewed.clone(),
+        }
+    }
+
+    /// Labels dataset episode `e` expert (`Some(true)`), not expert (`Some(false)`) or
+    /// unreviewed (`None`), and writes the review file at once (atomically: a crash leaves the
+    /// old file or the new one). Without a review file nothing changes.
+    pub fn set_review_label(&mut self, e: usize, label: Option<bool>) -> Result<()> {
+        let file_index = self.file_index(e);
+        let Some(review) = &mut self.review else {
+            return Err(SiftError::InvalidArgument(
+                "opened without a review file: labels cannot be kept".into(),
+            ));
+        };
+        let mut next = review.clone();
+        next.set(file_index, label);
+        formats::write_review(&next)?;
+        *review = next;
+        match label {
+            Some(v) => self.reviewed.insert(e, v),
+            None => self.reviewed.remove(&e),
+        };
+        Ok(())
+    }
+
+    /// Takes labels into the review in memory (overrides of an older result file): they are
+    /// written with the next [`Workspace::set_review_label`]. Labels the review has win.
+    pub fn adopt_review_labels(&mut self, labels: &Overrides) {
+        let Some(review) = &mut self.review else {
+            return;
+        };
+        for (&e, &v) in labels {
+            if !self.reviewed.contains_key(&e) {
+                review.set(self.ds.origin().first_episode + e, Some(v));
+                self.reviewed.insert(e, v);
+            }
         }
     }
 

@@ -77,6 +77,8 @@ pub enum SeedChoice {
     TopFraction(f64),
     /// The winners' reward rule for the task.
     RewardRule,
+    /// The episodes reviewed as expert (the run needs a review with at least one).
+    Reviewed,
 }
 
 /// Which synthetic negatives, when the user says (the real negatives are a separate choice).
@@ -153,6 +155,7 @@ impl FilterOptions {
                 config.seed_rule = SeedRule::TopFraction { fraction };
             }
             Some(SeedChoice::RewardRule) => config.seed_rule = SeedRule::reward_rule(task),
+            Some(SeedChoice::Reviewed) => config.seed_rule = SeedRule::Reviewed,
             None => {}
         }
         if let Some(kinds) = self.negatives {

@@ -1,0 +1,163 @@
+//! `sift bench review`: a simulated analyst answers the review queue from the ground-truth
+//! labels, a few episodes a round, and the filter retrains with their labels; one JSON line a
+//! round on stdout (what the labels are worth, and whether the queue's order beats chance).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Result, bail};
+use clap::{Args, ValueEnum};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use sift::filter::{self, ReviewLabels};
+use sift::selection::{Confusion, Overrides, review_queue};
+use sift::workspace::{FilterOptions, OpenRequest, ResultChoice, ReviewChoice, Workspace};
+
+use super::common::DatasetArgs;
+use super::filter::RecipeArg;
+
+/// Which episodes the simulated analyst is asked about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OrderArg {
+    /// The review queue: closest to the threshold in units of uncertainty (the app's).
+    Queue,
+    /// A seeded random order of the unreviewed episodes (the control).
+    Random,
+}
+
+/// Arguments of `sift bench review`.
+#[derive(Debug, Args)]
+pub struct ReviewBenchArgs {
+    #[command(flatten)]
+    data: DatasetArgs,
+    /// The ground truth the simulated analyst answers from (default: the labels sidecar).
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Labels in all.
+    #[arg(long, default_value_t = 10)]
+    budget: usize,
+    /// Labels a round (the filter retrains after each round).
+    #[arg(long, default_value_t = 5)]
+    per_round: usize,
+    /// The filter's seed (every round) and the random order's.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Which episodes are asked.
+    #[arg(long, value_enum, default_value = "queue")]
+    order: OrderArg,
+    /// The recipe the filter runs.
+    #[arg(long, value_enum, default_value = "robust")]
+    recipe: RecipeArg,
+}
+
+/// One round's line.
+#[derive(Debug, Serialize)]
+struct Round {
+    round: usize,
+    labels: usize,
+    accuracy: f64,
+    /// Absent (null) when nothing is selected.
+    precision: Option<f64>,
+    recall: f64,
+    accuracy_unreviewed: f64,
+}
+
+/// Runs `sift bench review`.
+pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
+    if args.per_round == 0 {
+        bail!("--per-round 0: at least one label a round");
+    }
+    let request = OpenRequest {
+        dataset: args.data.dataset.clone(),
+        read: args.data.read_options(),
+        labels: args.labels.clone(),
+        result: ResultChoice::Without,
+        // The simulated analyst's labels live in memory; nothing is written.
+        review: ReviewChoice::Without,
+    };
+    let ws = Workspace::open(&request, &|_| {})?;
+    let Some(expert) = ws.expert.clone() else {
+        bail!(
+            "{}: no labels to answer from (--labels FILE, or a <stem>.labels.csv beside it)",
+            args.data.dataset.display()
+        );
+    };
+    let options = FilterOptions {
+        recipe: args.recipe.into(),
+        seed: Some(args.seed),
+        ..FilterOptions::default()
+    };
+    let config = options.config(ws.task())?;
+    let n = ws.ds.n_episodes();
+    let mut random_order: Vec<usize> = (0..n).collect();
+    random_order.shuffle(&mut ChaCha8Rng::seed_from_u64(args.seed ^ 0x0EE1_AB31));
+    let mut reviewed = Overrides::new();
+    let cancel = AtomicBool::new(false);
+    let budget = args.budget.min(n);
+    for round in 0.. {
+        let review = ReviewLabels {
+            source: None,
+            labels: reviewed.clone(),
+        };
+        eprintln!("round {round}: {} labels, filtering", reviewed.len());
+        let outcome = filter::run_reviewed(&ws.ds, &config, &review, &cancel, &mut |_| {})?;
+        let result = &outcome.result;
+        let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
+        let all = Confusion::of(&selected, &expert);
+        let (sel, exp): (Vec<bool>, Vec<bool>) = (0..n)
+            .filter(|e| !reviewed.contains_key(e))
+            .map(|e| (selected[e], expert[e]))
+            .unzip();
+        let round_line = Round {
+            round,
+            labels: reviewed.len(),
+            accuracy: all.accuracy(),
+            precision: all.precision(),
+            recall: all.recall(),
+            accuracy_unreviewed: Confusion::of(&sel, &exp).accuracy(),
+        };
+        outln!("{}", serde_json::to_string(&round_line)?);
+        if let Some(c) = result.review.as_ref().and_then(|r| r.calibration) {
+            eprintln!(
+                "round {round}: the labels chose classifier weight {:.1}, theta {:.3} ({} reviewed on the wrong side)",
+                c.classifier_weight, c.theta, c.errors
+            );
+        }
+        if reviewed.len() >= budget {
+            break;
+        }
+        let ask = (budget - reviewed.len()).min(args.per_round);
+        let asked: Vec<usize> = match args.order {
+            OrderArg::Queue => {
+                let score: Vec<f64> = result
+                    .episodes
+                    .iter()
+                    .map(|e| e.statistic(result.statistic))
+                    .collect();
+                let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
+                review_queue(&score, Some(&uncertainty), result.theta_conf, &reviewed)
+            }
+            OrderArg::Random => random_order
+                .iter()
+                .copied()
+                .filter(|e| !reviewed.contains_key(e))
+                .collect(),
+        };
+        for e in asked.into_iter().take(ask) {
+            let score = &result.episodes[e];
+            eprintln!(
+                "  asks episode {e}: score {:.3} +- {:.3}, selected {}, expert {}",
+                score.statistic(result.statistic),
+                score.uncertainty,
+                score.selected,
+                expert[e]
+            );
+            reviewed.insert(e, expert[e]);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
