@@ -542,6 +542,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_review_queue_asks_the_least_certain_first() {
+        let score = [0.9, 0.52, 0.45, f64::NAN, 0.6, 0.5];
+        let spread = [0.0, 0.0, 0.2, 0.0, 0.3, 0.0];
+        let mut reviewed = Overrides::new();
+        reviewed.insert(5, true);
+        // Margins: 40, 2, 0.24, inf, 0.32, (reviewed).
+        let queue = review_queue(&score, Some(&spread), 0.5, &reviewed);
+        assert_eq!(queue, [2, 4, 1, 0, 3]);
+        // Without spreads, by the distance alone.
+        assert_eq!(review_queue(&score, None, 0.5, &reviewed), [1, 2, 4, 0, 3]);
+    }
+
+    #[test]
     fn the_threshold_selecting_k_keeps_k_episodes() {
         let score = [0.3, f64::NAN, 0.9, 0.01, 0.5, 0.5];
         let count = |t: f64| score.iter().filter(|&&v| v >= t).count();

@@ -348,3 +348,60 @@ fn a_filter_setting_that_does_not_fit_is_named_with_the_flag_that_helps() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn bad_review_files_name_the_file_and_line_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("R.json");
+    for (name, text, needles) in [
+        (
+            "dup",
+            "episode,is_expert\n3,1\n3,0\n",
+            &["line 3", "reviewed twice"][..],
+        ),
+        (
+            "value",
+            "episode,is_expert,note\n3,yes,hm\n",
+            &["line 2", "0 or 1"][..],
+        ),
+        (
+            "unknown",
+            "episode,is_expert\n1,1\n40,0\n",
+            &["line 3", "episode 40"][..],
+        ),
+        (
+            "header",
+            "ep,is_expert\n1,1\n",
+            &["line 1", "'episode'"][..],
+        ),
+    ] {
+        let review = dir.path().join(format!("{name}.review.csv"));
+        std::fs::write(&review, text).unwrap();
+        let run = common::sift(&[
+            "filter",
+            common::sample().to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--review",
+            review.to_str().unwrap(),
+        ]);
+        assert!(!run.status.success(), "{name}");
+        let stderr = String::from_utf8(run.stderr).unwrap();
+        assert!(stderr.contains(&format!("{name}.review.csv")), "{stderr}");
+        for n in needles {
+            assert!(stderr.contains(n), "{name}: no '{n}' in {stderr}");
+        }
+        assert!(!out.exists(), "{name}: nothing written");
+    }
+    // A review file that does not exist is an error too (a typo must not run unreviewed).
+    let run = common::sift(&[
+        "filter",
+        common::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--review",
+        dir.path().join("typo.csv").to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    assert!(String::from_utf8(run.stderr).unwrap().contains("typo.csv"));
+}

@@ -567,3 +567,110 @@ fn the_filter_suite_prints_one_row_per_labelled_dataset() {
     assert_eq!(&row[6..8], ["0.625", "0.825"], "{stdout}");
     assert!(stderr.contains("sample seed 0: accuracy"), "{stderr}");
 }
+
+#[test]
+fn a_review_file_is_honoured_and_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("R.json");
+    let review = dir.path().join("mine.review.csv");
+    // A subset of the labels file is a review file: its other columns come along.
+    let labels =
+        std::fs::read_to_string(common::sample().with_file_name("sample.labels.csv")).unwrap();
+    let mut lines = labels.lines();
+    let mut text = format!("{}\n", lines.next().unwrap());
+    let rows: Vec<&str> = lines.collect();
+    let expert_col = text
+        .trim()
+        .split(',')
+        .position(|c| c == "is_expert")
+        .unwrap();
+    let pick = |want: &str| {
+        rows.iter()
+            .copied()
+            .find(|r| r.split(',').nth(expert_col) == Some(want))
+            .unwrap()
+    };
+    let (expert_row, weak_row) = (pick("1"), pick("0"));
+    text.push_str(&format!("{expert_row}\n{weak_row}\n"));
+    std::fs::write(&review, &text).unwrap();
+    let index = |row: &str| row.split(',').next().unwrap().parse::<usize>().unwrap();
+    let run = common::sift_ok(&[
+        "filter",
+        common::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--review",
+        review.to_str().unwrap(),
+        "--epochs",
+        "1",
+        "--max-turns",
+        "2",
+    ]);
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    assert!(stdout.contains(": 1 expert, 1 not expert"), "{stdout}");
+    assert!(
+        stdout.contains("  unreviewed "),
+        "metrics on the unreviewed: {stdout}"
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(r["review"]["experts"], 1);
+    assert_eq!(r["review"]["not_experts"], 1);
+    assert!(
+        r["review"]["file"]
+            .as_str()
+            .unwrap()
+            .ends_with("mine.review.csv")
+    );
+    assert!(r["review"]["calibration"]["classifier_weight"].is_number());
+    let ep = |e: usize| &r["episodes"][e];
+    assert_eq!(ep(index(expert_row))["reviewed"], true);
+    assert_eq!(ep(index(expert_row))["selected"], true);
+    assert_eq!(ep(index(weak_row))["reviewed"], true);
+    assert_eq!(ep(index(weak_row))["selected"], false);
+    let reviewed = r["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e.get("reviewed").is_some())
+        .count();
+    assert_eq!(reviewed, 2, "only reviewed episodes carry the flag");
+    // The review file is read, never written.
+    assert_eq!(std::fs::read_to_string(&review).unwrap(), text);
+}
+
+#[test]
+fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
+    let run = common::sift_ok(&[
+        "bench",
+        "review",
+        common::sample().to_str().unwrap(),
+        "--budget",
+        "3",
+        "--per-round",
+        "2",
+        "--order",
+        "random",
+    ]);
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let rounds: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    // 0 labels, 2, then the last 1 of the budget.
+    let labels: Vec<u64> = rounds
+        .iter()
+        .map(|r| r["labels"].as_u64().unwrap())
+        .collect();
+    assert_eq!(labels, [0, 2, 3]);
+    for (i, r) in rounds.iter().enumerate() {
+        assert_eq!(r["round"], i as u64);
+        for key in ["accuracy", "recall", "accuracy_unreviewed"] {
+            let v = r[key].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&v), "{key} {v}");
+        }
+        assert!(r["precision"].is_number() || r["precision"].is_null());
+        assert_eq!(r.as_object().unwrap().len(), 6, "{r}");
+    }
+    // Labels known: the first round's accuracy on all episodes is the plain run's.
+    assert_eq!(rounds[0]["accuracy"], rounds[0]["accuracy_unreviewed"]);
+}

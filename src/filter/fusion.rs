@@ -412,6 +412,72 @@ mod tests {
     }
 
     #[test]
+    fn calibration_changes_nothing_the_labels_agree_with() {
+        let returns: Vec<f64> = (0..20).map(f64::from).collect();
+        let classifier = rank_scores(&returns);
+        // Labels on the right side of the top half: weight 0.5, theta 0.5, no error.
+        let c = calibrate(
+            &returns,
+            &classifier,
+            &[(19, true), (12, true), (3, false), (8, false)],
+        );
+        assert_eq!((c.classifier_weight, c.theta, c.errors), (0.5, 0.5, 0));
+        assert_eq!(calibrate(&returns, &classifier, &[]).theta, 0.5);
+    }
+
+    #[test]
+    fn calibration_follows_the_view_the_labels_back() {
+        // The return ranks 0..20; the classifier ranks the other way round for the episodes
+        // 8..12 (where the labels are).
+        let returns: Vec<f64> = (0..20).map(f64::from).collect();
+        let mut c_view: Vec<f64> = returns.clone();
+        c_view.swap(8, 11);
+        c_view.swap(9, 10);
+        let classifier = rank_scores(&c_view);
+        // The labels side with the return: 11 and 10 expert, 9 and 8 not.
+        let labels = [(11, true), (10, true), (9, false), (8, false)];
+        let c = calibrate(&returns, &classifier, &labels);
+        assert!(c.classifier_weight < 0.5, "{c:?}");
+        // With the classifier instead: 8 and 9 expert.
+        let labels = [(8, true), (9, true), (10, false), (11, false)];
+        let c = calibrate(&returns, &classifier, &labels);
+        assert!(c.classifier_weight > 0.5, "{c:?}");
+        // More experts below the median than above it: the threshold comes down to them.
+        let labels = [(7, true), (6, true), (12, true)];
+        let c = calibrate(&returns, &rank_scores(&returns), &labels);
+        assert_eq!(c.errors, 0);
+        assert!(c.theta <= 0.325 + 1e-9 && c.theta > 0.275, "{c:?}");
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn calibration_never_does_worse_on_the_labels_than_the_default(
+            returns in proptest::collection::vec(-100.0f64..100.0, 4..40),
+            noise in proptest::collection::vec(-1.0f64..1.0, 40),
+            picks in proptest::collection::vec((0usize..40, proptest::bool::ANY), 0..10),
+        ) {
+            let n = returns.len();
+            let classifier: Vec<f64> = rank_scores(&returns)
+                .iter()
+                .zip(&noise)
+                .map(|(a, b)| a + 3.0 * b)
+                .collect();
+            let mut seen = std::collections::BTreeSet::new();
+            let labels: Vec<(usize, bool)> = picks
+                .into_iter()
+                .map(|(e, x)| (e % n, x))
+                .filter(|(e, _)| seen.insert(*e))
+                .collect();
+            let c = calibrate(&returns, &classifier, &labels);
+            let q = fused_quantiles(&returns, &classifier);
+            let default_errors = labels.iter().filter(|&&(e, x)| (q[e] >= 0.5) != x).count();
+            proptest::prop_assert!(c.errors <= default_errors);
+            proptest::prop_assert!((0.0..=1.0).contains(&c.classifier_weight));
+            proptest::prop_assert!(c.theta > 0.0 && c.theta <= 1.0);
+        }
+    }
+
+    #[test]
     fn the_fused_quantiles_keep_the_top_half_and_weigh_both_views() {
         let returns = [10.0, 20.0, 30.0, 40.0];
         // A classifier that reverses the return's order still leaves the top half half.

@@ -1607,6 +1607,116 @@ mod tests {
         assert_eq!(outcome.result.turns.len(), 1);
     }
 
+    fn review(labels: &[(usize, bool)]) -> ReviewLabels {
+        ReviewLabels {
+            source: Some("r.review.csv".into()),
+            labels: labels.iter().copied().collect(),
+        }
+    }
+
+    #[test]
+    fn reviewed_episodes_select_themselves_and_teach_the_fusion() {
+        let (ds, expert) = by_construction();
+        let config = FilterConfig {
+            statistic: Statistic::Min,
+            threshold: Threshold::Fixed { theta: 0.05 },
+            max_growth: Some(2.0),
+            final_fusion: true,
+            ..small_config()
+        };
+        let cancel = AtomicBool::new(false);
+        let plain = run(&ds, &config, &cancel, &mut |_| {}).unwrap().result;
+        // Two weak episodes the top half let in, which the analyst calls not expert, and an
+        // expert they confirm.
+        let let_in: Vec<usize> = (0..40)
+            .filter(|&e| !expert[e] && plain.episodes[e].selected)
+            .take(2)
+            .collect();
+        assert_eq!(let_in.len(), 2, "the top half lets in weak episodes");
+        let mut labels = vec![(0, true)];
+        labels.extend(let_in.iter().map(|&e| (e, false)));
+        let r = run_reviewed(&ds, &config, &review(&labels), &cancel, &mut |_| {})
+            .unwrap()
+            .result;
+        for &e in &let_in {
+            assert!(!r.episodes[e].selected, "reviewed non-expert {e} selected");
+        }
+        assert_eq!(r.episodes.iter().filter(|e| e.reviewed).count(), 3);
+        let record = r.review.as_ref().unwrap();
+        assert_eq!((record.experts, record.not_experts), (1, 2));
+        assert_eq!(record.file.as_deref(), Some("r.review.csv"));
+        // The labels said the top half reaches too far: the threshold rose, every expert is
+        // still in and no weak episode is that the plain run left out.
+        let c = record.calibration.unwrap();
+        assert!(c.theta > 0.5, "{c:?}");
+        assert_eq!(r.theta_conf, c.theta);
+        for (e, (new, old)) in r.episodes.iter().zip(&plain.episodes).enumerate() {
+            if expert[e] {
+                assert!(new.selected, "expert {e} left out");
+            } else if !new.reviewed {
+                assert!(!new.selected || old.selected, "weak episode {e} let in");
+            }
+        }
+        // An analyst may overrule everything: expert 39, the highest return (a seed), is not
+        // expert to them, weak episode 1 is. Neither the seed nor the scores decide then.
+        let overruled = review(&[(39, false), (1, true)]);
+        let r = run_reviewed(&ds, &config, &overruled, &cancel, &mut |_| {})
+            .unwrap()
+            .result;
+        assert!(!r.episodes[39].selected && r.episodes[39].reviewed);
+        assert!(r.episodes[1].selected && r.episodes[1].reviewed);
+        assert_eq!(r.turns[0].n_positive, 4, "the seed without 39, with 1");
+        // An unknown episode is refused before any work.
+        let err =
+            run_reviewed(&ds, &config, &review(&[(40, true)]), &cancel, &mut |_| {}).unwrap_err();
+        assert!(err.to_string().contains("episode 40"), "{err}");
+    }
+
+    #[test]
+    fn without_a_usable_reward_the_review_seeds_the_loop() {
+        let (ds, expert) = by_construction();
+        let flat = Dataset::new(
+            ds.layout().clone(),
+            ds.observations().to_vec(),
+            ds.actions().to_vec(),
+            vec![0.5; ds.n_transitions()],
+            ds.timeouts().to_vec(),
+            ds.episodes().to_vec(),
+            Origin::generated(),
+        )
+        .unwrap();
+        let config = small_config();
+        let cancel = AtomicBool::new(false);
+        let labels = review(&[
+            (0, true),
+            (3, true),
+            (6, true),
+            (9, true),
+            (1, false),
+            (2, false),
+        ]);
+        let r = run_reviewed(&flat, &config, &labels, &cancel, &mut |_| {})
+            .unwrap()
+            .result;
+        assert_eq!(r.turns[0].n_positive, 4, "seeded by the reviewed experts");
+        let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
+        assert_eq!(selected, expert, "every expert, nothing else");
+        // --seed-from review without a reviewed expert says what is missing.
+        let from_review = FilterConfig {
+            seed_rule: SeedRule::Reviewed,
+            ..small_config()
+        };
+        let err = run_reviewed(
+            &ds,
+            &from_review,
+            &review(&[(1, false)]),
+            &cancel,
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("reviewed as expert"), "{err}");
+    }
+
     #[test]
     fn a_run_without_the_fusion_keeps_its_statistic_and_still_has_diagnostics() {
         let (ds, _) = by_construction();
