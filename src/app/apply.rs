@@ -342,6 +342,9 @@ impl SiftApp {
                 {
                     self.pending.push(Command::SetTheta(theta));
                 }
+                if std::mem::take(&mut self.initial_review) {
+                    self.pending.push(Command::StartReview);
+                }
                 if let Some(e) = self.initial_focus.take() {
                     self.pending.push(Command::Focus(e));
                     if let Some(step) = self.initial_step.take() {

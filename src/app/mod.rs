@@ -57,6 +57,8 @@ pub struct ViewOptions {
     pub show_rotated: bool,
     /// Scrub the focused episode to this step.
     pub step: Option<usize>,
+    /// Start in the review mode once loaded.
+    pub review_mode: bool,
 }
 
 /// Messages of the load job.
@@ -128,6 +130,7 @@ pub struct SiftApp {
     last_frame: Option<Instant>,
     initial_focus: Option<usize>,
     initial_step: Option<usize>,
+    initial_review: bool,
     /// The remembered theta of the remembered dataset, applied when that dataset opens again.
     restore_theta: Option<(PathBuf, f64)>,
 }
@@ -178,6 +181,7 @@ impl SiftApp {
             last_frame: None,
             initial_focus: options.focus,
             initial_step: options.step,
+            initial_review: options.review_mode,
             restore_theta: persisted
                 .as_ref()
                 .and_then(|p| Some((p.last_dataset.clone()?, p.theta?))),

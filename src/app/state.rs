@@ -77,6 +77,8 @@ pub enum SortColumn {
     Label,
     /// Selected.
     Selected,
+    /// The review label (expert, not expert, none).
+    Reviewed,
 }
 
 /// The episode table's sort.
@@ -531,6 +533,14 @@ impl AppState {
                 ),
                 SortColumn::Selected => (
                     f64::from(u8::from(mask.get(i).copied().unwrap_or(false))),
+                    String::new(),
+                ),
+                SortColumn::Reviewed => (
+                    match data.reviewed.get(&i) {
+                        Some(true) => 2.0,
+                        Some(false) => 1.0,
+                        None => 0.0,
+                    },
                     String::new(),
                 ),
             }

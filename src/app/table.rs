@@ -1,5 +1,5 @@
 //! The episode table: every column sorts, rows are virtualised, a click focuses the episode,
-//! and each row has include / exclude buttons.
+//! and each row's review column labels it expert (E) or not (N).
 
 use egui::{RichText, Ui};
 use egui_extras::{Column, TableBuilder};
@@ -40,6 +40,7 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .sense(egui::Sense::click())
         .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
         .column(Column::exact(52.0))
+        .column(Column::exact(96.0))
         .column(Column::exact(70.0))
         .column(Column::exact(52.0))
         .column(Column::exact(60.0))
@@ -48,8 +49,7 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .column(Column::exact(70.0))
         .column(Column::exact(84.0))
         .column(Column::initial(110.0).at_least(60.0))
-        .column(Column::exact(64.0))
-        .column(Column::remainder().at_least(120.0))
+        .column(Column::remainder().at_least(64.0))
         .min_scrolled_height(0.0);
     if let Some(e) = scroll_to
         && let Some(row) = state.table.order.iter().position(|&i| i == e)
@@ -60,6 +60,7 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .header(22.0, |mut header| {
             let cols = [
                 (SortColumn::Index, "#"),
+                (SortColumn::Reviewed, "review"),
                 (SortColumn::Return, "return"),
                 (SortColumn::Length, "steps"),
                 (SortColumn::Success, "success"),
@@ -73,11 +74,6 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
             for (c, title) in cols {
                 header.col(|ui| sort_header(ui, state, c, title, out));
             }
-            header.col(|ui| {
-                ui.strong("review").on_hover_text(
-                    "Your label: expert (always selected), not (never), or none (the score decides)",
-                );
-            });
         })
         .body(|body| {
             body.rows(row_height, state.table.order.len(), |mut row| {
@@ -86,6 +82,32 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 row.set_selected(state.playback.episode == Some(e));
                 row.col(|ui| {
                     ui.label(data.file_index(e).to_string());
+                });
+                row.col(|ui| {
+                    let current = data.reviewed.get(&e).copied();
+                    for (value, text, hover) in [
+                        (None, "–", "Not reviewed: the score decides"),
+                        (Some(true), "E", "Reviewed expert: always selected"),
+                        (Some(false), "N", "Reviewed not expert: never selected"),
+                    ] {
+                        let mut label = RichText::new(text);
+                        if current == value {
+                            label = label.strong().color(match value {
+                                Some(true) => palette::EXPERT,
+                                Some(false) => palette::OTHER,
+                                None => palette::ALL,
+                            });
+                        }
+                        // Only a label is highlighted: most rows have none.
+                        if ui
+                            .selectable_label(current == value && value.is_some(), label)
+                            .on_hover_text(hover)
+                            .clicked()
+                            && current != value
+                        {
+                            out.push(Command::SetOverride(e, value));
+                        }
+                    }
                 });
                 row.col(|ui| {
                     ui.label(format!("{:.1}", data.returns[e]));
@@ -142,19 +164,6 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                         ui.label(RichText::new("yes").color(palette::SELECTED));
                     } else {
                         ui.weak("no");
-                    }
-                });
-                row.col(|ui| {
-                    let current = state.overrides.get(&e).copied();
-                    for (value, text) in [
-                        (None, "–"),
-                        (Some(true), "expert"),
-                        (Some(false), "not"),
-                    ] {
-                        if ui.selectable_label(current == value, text).clicked() && current != value
-                        {
-                            out.push(Command::SetOverride(e, value));
-                        }
                     }
                 });
                 if row.response().clicked() {

@@ -117,6 +117,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             result: None,
             labels: None,
             review: None,
+            review_mode: false,
             layout: None,
             screenshot: None,
             size: None,

@@ -24,6 +24,9 @@ pub struct ViewArgs {
     /// dataset, created by the first label).
     #[arg(long)]
     pub review: Option<PathBuf>,
+    /// Start in the review mode (the queue's first episode focused and playing).
+    #[arg(long)]
+    pub review_mode: bool,
     #[arg(long, value_enum)]
     pub layout: Option<super::common::LayoutArg>,
     /// Render once loaded, save a PNG here and exit (works under Xvfb).
@@ -72,6 +75,7 @@ pub fn run(args: &ViewArgs) -> Result<ExitCode> {
         focus: args.focus,
         show_rotated: args.rotations,
         step: args.step,
+        review_mode: args.review_mode,
     };
     app::run(options)?;
     Ok(ExitCode::SUCCESS)
