@@ -83,9 +83,14 @@ pub fn hint(error: &anyhow::Error) -> Option<&'static str> {
         SiftError::Exists { .. } => "pass --force to replace it",
         SiftError::OutOfMemory { .. } => "load a part with --episodes START..END",
         SiftError::Layout { .. } => "name it with --layout v1|rrc22",
+        SiftError::Review { .. } => {
+            "fix the review file (sift filter --no-review ignores the one beside the dataset)"
+        }
         SiftError::FilterSetting { setting, .. } => match *setting {
             "statistic" | "threshold" => "pass --theta X or --adaptive",
-            "seed_rule" => "set with --seed-top or --seed-reward-rule",
+            "seed_rule" => {
+                "set with --seed-top or --seed-reward-rule, or label experts with --review FILE"
+            }
             "max_growth" => "set with --max-growth",
             "negatives" => "set with --negatives or --real-negatives",
             _ => return None,

@@ -545,12 +545,18 @@ impl FilterOutcome {
     }
 }
 
+/// The share of the real negatives drawn from the reviewed non-experts, when there are any.
+const REVIEWED_NEGATIVE_SHARE: f64 = 0.5;
+
 /// What the negatives are drawn from in one turn.
 struct Sampler<'a> {
     pos_rows: &'a [u32],
     other_rows: &'a [u32],
-    /// Transitions of the least confident episodes.
+    /// Transitions of the least confident episodes (the reviewed non-experts among them).
     neg_rows: &'a [u32],
+    /// Transitions of the reviewed non-experts: half of the real negatives when there are any
+    /// (the analyst's hard negatives: episodes the classifier took for experts).
+    reviewed_neg_rows: &'a [u32],
     low: &'a [f32],
     high: &'a [f32],
     mix: NegativeMix,
@@ -571,6 +577,7 @@ fn train_member(
         pos_rows,
         other_rows,
         neg_rows,
+        reviewed_neg_rows,
         low,
         high,
         mix,
@@ -647,7 +654,14 @@ fn train_member(
             match kind {
                 NegativeKind::RandomStatePositiveAction => ar.copy_from_slice(ds.action_row(pos)),
                 NegativeKind::LowConfidenceTransition => {
-                    let neg = neg_rows[rng.random_range(0..neg_rows.len())] as usize;
+                    let from = if !reviewed_neg_rows.is_empty()
+                        && rng.random_bool(REVIEWED_NEGATIVE_SHARE)
+                    {
+                        reviewed_neg_rows
+                    } else {
+                        neg_rows
+                    };
+                    let neg = from[rng.random_range(0..from.len())] as usize;
                     xs.copy_from_slice(ds.obs_row(neg));
                     ar.copy_from_slice(ds.action_row(neg));
                 }
@@ -884,6 +898,10 @@ fn held_out_view(
         );
         let pos_rows = rows_of(ds, pos.iter().copied());
         let neg_rows = rows_of(ds, negatives.iter().copied());
+        let reviewed_neg_rows = rows_of(
+            ds,
+            (0..n_episodes).filter(|&e| labelled(e) && review.labels.get(&e) == Some(&false)),
+        );
         let other_rows = rows_of(ds, (0..n_episodes).filter(|&e| !is_positive(e)));
         let seed = config
             .seed
@@ -896,6 +914,7 @@ fn held_out_view(
                 pos_rows: &pos_rows,
                 other_rows: &other_rows,
                 neg_rows: &neg_rows,
+                reviewed_neg_rows: &reviewed_neg_rows,
                 low: sampling.low,
                 high: sampling.high,
                 mix: sampling.mix,
@@ -963,6 +982,15 @@ fn run_on_pool(
     crate::nn::flush_denormals();
     let stats = episode_stats(ds);
     let returns: Vec<f64> = stats.iter().map(|s| s.return_).collect();
+    let usable_reward = returns.iter().any(|&r| r != returns[0]);
+    if !usable_reward && review.counts().0 == 0 {
+        return Err(SiftError::FilterSetting {
+            setting: "seed_rule",
+            message: "every episode has the same return, so the return cannot seed the filter: \
+                      label a few episodes expert in a review file first"
+                .into(),
+        });
+    }
     let mut positives = seed_episodes(ds, &returns, &config.seed_rule, review);
     if positives.is_empty() {
         return Err(SiftError::FilterSetting {
@@ -1071,6 +1099,10 @@ fn run_on_pool(
                 pos_rows = rows_of(ds, positives.iter().copied());
             }
             let neg_rows = rows_of(ds, negatives.iter().copied().filter(|&e| trains_on(e)));
+            let reviewed_neg_rows = rows_of(
+                ds,
+                reviewed_negatives.iter().copied().filter(|&e| trains_on(e)),
+            );
             let other_rows = rows_of(
                 ds,
                 (0..n_episodes).filter(|&e| !is_positive[e] && trains_on(e)),
@@ -1090,6 +1122,7 @@ fn run_on_pool(
                         pos_rows: &pos_rows,
                         other_rows: &other_rows,
                         neg_rows: &neg_rows,
+                        reviewed_neg_rows: &reviewed_neg_rows,
                         low: &low,
                         high: &high,
                         mix,
@@ -1701,6 +1734,9 @@ mod tests {
         assert_eq!(r.turns[0].n_positive, 4, "seeded by the reviewed experts");
         let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
         assert_eq!(selected, expert, "every expert, nothing else");
+        // Without labels there is nothing to seed from, and the run says so.
+        let err = run(&flat, &config, &cancel, &mut |_| {}).unwrap_err();
+        assert!(err.to_string().contains("same return"), "{err}");
         // --seed-from review without a reviewed expert says what is missing.
         let from_review = FilterConfig {
             seed_rule: SeedRule::Reviewed,
