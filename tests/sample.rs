@@ -674,3 +674,44 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
     // Labels known: the first round's accuracy on all episodes is the plain run's.
     assert_eq!(rounds[0]["accuracy"], rounds[0]["accuracy_unreviewed"]);
 }
+
+#[test]
+fn the_review_curves_print_one_row_per_dataset_order_and_label_count() {
+    // bench/review_curves.sh on a folder holding the sample and its labels: one seed, the
+    // queue only, two labels in two rounds.
+    let dir = tempfile::tempdir().unwrap();
+    let sample = common::sample();
+    std::os::unix::fs::symlink(&sample, dir.path().join("sample.zarr")).unwrap();
+    std::fs::copy(
+        sample.with_file_name("sample.labels.csv"),
+        dir.path().join("sample.labels.csv"),
+    )
+    .unwrap();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/review_curves.sh");
+    let run = std::process::Command::new("bash")
+        .arg(&script)
+        .arg(dir.path())
+        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
+        .env("SEEDS", "0")
+        .env("ORDERS", "queue")
+        .env("BUDGET", "2")
+        .env("PER_ROUND", "1")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(
+        lines.len(),
+        5,
+        "header, rule, rows for 0, 1, 2 labels: {stdout}"
+    );
+    for (line, labels) in lines[2..].iter().zip(["0", "1", "2"]) {
+        let row: Vec<&str> = line.split('|').map(str::trim).collect();
+        assert_eq!(&row[1..4], ["sample", "queue", labels], "{stdout}");
+    }
+    // Without labels the unreviewed accuracy is the accuracy.
+    let row: Vec<&str> = lines[2].split('|').map(str::trim).collect();
+    assert_eq!(row[4], row[5], "{stdout}");
+}

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# What an analyst's labels are worth: `sift bench review` (a simulated analyst answering from
+# the ground truth, PER_ROUND labels a round, the filter retrained after each round, up to
+# BUDGET labels) in the queue's order and in a random order, seeds 0, 1, 2, on every dataset in
+# DIR that has a `<stem>.labels.csv` beside it. Prints one markdown table: per dataset, order and
+# number of labels, the mean and worst accuracy (all episodes and unreviewed only) and
+# precision over the seeds.
+#
+#   bench/review_curves.sh DIR
+#   BUDGET=20 PER_ROUND=5 ORDERS="queue random" SEEDS="0 1 2" bench/review_curves.sh DIR
+#
+# Per-round JSON lines go to a temporary folder that is removed at the end; progress to stderr.
+set -euo pipefail
+here="$(cd "$(dirname "$0")/.." && pwd)"
+dir="${1:?usage: bench/review_curves.sh DIR}"
+sift="${SIFT:-$here/target/release/sift}"
+seeds="${SEEDS:-0 1 2}"
+orders="${ORDERS:-queue random}"
+budget="${BUDGET:-10}"
+per_round="${PER_ROUND:-5}"
+[ -x "$sift" ] || { echo "review_curves: no sift binary at $sift (cargo build --release)" >&2; exit 2; }
+work="$(mktemp -d "${TMPDIR:-/tmp}/sift-review-curves.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+
+echo "| dataset | order | labels | accuracy mean / worst | unreviewed accuracy mean / worst | precision mean / worst |"
+echo "|---|---|---|---|---|---|"
+found=0
+for data in "$dir"/*; do
+  case "$data" in *.zarr | *.hdf5 | *.h5 | *.mcap) ;; *) continue ;; esac
+  stem="${data%.*}"
+  [ -f "$stem.labels.csv" ] || continue
+  found=1
+  name="$(basename "$stem")"
+  for order in $orders; do
+    lines="$work/$name.$order.jsonl"
+    : > "$lines"
+    for seed in $seeds; do
+      echo "review_curves: $name, $order order, seed $seed" >&2
+      "$sift" bench review "$data" --labels "$stem.labels.csv" --budget "$budget" \
+        --per-round "$per_round" --order "$order" --seed "$seed" >> "$lines" 2> "$work/err" ||
+        { echo "review_curves: sift bench review failed on $data:" >&2; cat "$work/err" >&2; exit 1; }
+    done
+    # One JSON object a line with fixed keys: pull the numbers out with sed, then aggregate.
+    sed -E 's/.*"labels":([0-9]+),"accuracy":([0-9.eE-]+),"precision":([0-9.eE-]+|null),"recall":[0-9.eE-]+,"accuracy_unreviewed":([0-9.eE-]+).*/\1 \2 \3 \4/' "$lines" |
+      sort -n -s -k1,1 |
+      awk -v name="$name" -v order="$order" '
+        function flush() {
+          if (n == 0) return
+          printf "| %s | %s | %d | %.3f / %.3f | %.3f / %.3f | %s / %.3f |\n", name, order, k,
+            a / n, aw, u / n, uw, (pn ? sprintf("%.3f", p / pn) : "n/a"), pw
+        }
+        $1 != k { flush(); k = $1; n = 0; a = 0; u = 0; p = 0; pn = 0 }
+        { n++; a += $2; u += $4; pv = ($3 == "null") ? 0 : $3; if ($3 != "null") { p += $3; pn++ }
+          if (n == 1 || $2 < aw) aw = $2; if (n == 1 || $4 < uw) uw = $4; if (n == 1 || pv < pw) pw = pv }
+        END { flush() }'
+  done
+done
+[ "$found" = 1 ] || { echo "review_curves: no dataset with a .labels.csv beside it in $dir" >&2; exit 2; }
