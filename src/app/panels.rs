@@ -319,8 +319,8 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
                 .on_hover_text(
                     "Run the filter form's recipe with the review labels: reviewed experts are \
                      positives and reviewed non-experts negatives in every turn, each reviewed \
-                     episode selects itself, and they choose the fused rank's weight and \
-                     threshold",
+                     episode selects itself, and they choose the fused rank's classifier \
+                     weight",
                 )
                 .clicked()
             {

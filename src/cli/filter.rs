@@ -129,7 +129,7 @@ pub struct FilterArgs {
     /// The analyst's review labels (`episode,is_expert`; a subset of a labels file will do):
     /// reviewed experts are positives and reviewed non-experts real negatives in every turn,
     /// each reviewed episode's selection is its label, and with the default recipe the labels
-    /// choose the fused rank's weight and threshold. Default: `<stem>.review.csv` beside the
+    /// choose the fused rank's classifier weight. Default: `<stem>.review.csv` beside the
     /// dataset, when it exists.
     #[arg(long, conflicts_with = "no_review")]
     review: Option<PathBuf>,

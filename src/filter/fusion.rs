@@ -141,14 +141,30 @@ pub struct Calibration {
     pub errors: usize,
 }
 
-/// The weight and threshold of the fused rank that agree best with the reviewed episodes
-/// (`(index, is_expert)`, indices into `returns`): the fewest reviewed episodes on the wrong
-/// side, then the fewest (reviewed expert, reviewed non-expert) pairs in the wrong order, then
-/// the least change from the unreviewed fusion (weight 0.5, the top half), so labels that the
-/// default already gets right change nothing. Reviewed episodes are few and near the
-/// threshold (the review queue asks those), so they say where the boundary runs and which
-/// evidence to trust there; they select themselves anyway.
-pub fn calibrate(returns: &[f64], classifier: &[f64], reviewed: &[(usize, bool)]) -> Calibration {
+/// Where a review may put the fused rank's threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReviewThreshold {
+    /// The top half, whatever the labels: what the default does. Moving it by the labels
+    /// measured 0.01-0.06 worse on the tuning sets (docs/RESULTS.md), where half the episodes
+    /// are expert; on data with another share the analyst moves it by eye.
+    TopHalf,
+    /// Wherever the fewest reviewed episodes fall on the wrong side.
+    FromLabels,
+}
+
+/// The weight (and, with [`ReviewThreshold::FromLabels`], the threshold) of the fused rank
+/// that agree best with the reviewed episodes (`(index, is_expert)`, indices into `returns`):
+/// the fewest reviewed episodes on the wrong side, then the fewest (reviewed expert, reviewed
+/// non-expert) pairs in the wrong order, then the least change from the unreviewed fusion
+/// (weight 0.5, the top half), so labels that the default already gets right change nothing.
+/// Reviewed episodes are few and near the threshold (the review queue asks those), so they say
+/// which evidence to trust there; they select themselves anyway.
+pub fn calibrate(
+    returns: &[f64],
+    classifier: &[f64],
+    reviewed: &[(usize, bool)],
+    threshold: ReviewThreshold,
+) -> Calibration {
     let mut best = Calibration {
         classifier_weight: EQUAL_WEIGHT,
         theta: 0.5,
@@ -174,7 +190,10 @@ pub fn calibrate(returns: &[f64], classifier: &[f64], reviewed: &[(usize, bool)]
             })
             .sum::<usize>();
         // A threshold at 0.5 or at any episode's quantile (the ones that change a selection).
-        let mut thetas: Vec<f64> = q.iter().copied().chain([0.5]).collect();
+        let mut thetas: Vec<f64> = match threshold {
+            ReviewThreshold::TopHalf => vec![0.5],
+            ReviewThreshold::FromLabels => q.iter().copied().chain([0.5]).collect(),
+        };
         thetas.sort_by(f64::total_cmp);
         thetas.dedup();
         for &theta in &thetas {
@@ -416,13 +435,15 @@ mod tests {
         let returns: Vec<f64> = (0..20).map(f64::from).collect();
         let classifier = rank_scores(&returns);
         // Labels on the right side of the top half: weight 0.5, theta 0.5, no error.
-        let c = calibrate(
-            &returns,
-            &classifier,
-            &[(19, true), (12, true), (3, false), (8, false)],
+        let agreed = [(19, true), (12, true), (3, false), (8, false)];
+        for rule in [ReviewThreshold::TopHalf, ReviewThreshold::FromLabels] {
+            let c = calibrate(&returns, &classifier, &agreed, rule);
+            assert_eq!((c.classifier_weight, c.theta, c.errors), (0.5, 0.5, 0));
+        }
+        assert_eq!(
+            calibrate(&returns, &classifier, &[], ReviewThreshold::FromLabels).theta,
+            0.5
         );
-        assert_eq!((c.classifier_weight, c.theta, c.errors), (0.5, 0.5, 0));
-        assert_eq!(calibrate(&returns, &classifier, &[]).theta, 0.5);
     }
 
     #[test]
@@ -436,15 +457,28 @@ mod tests {
         let classifier = rank_scores(&c_view);
         // The labels side with the return: 11 and 10 expert, 9 and 8 not.
         let labels = [(11, true), (10, true), (9, false), (8, false)];
-        let c = calibrate(&returns, &classifier, &labels);
+        let c = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf);
         assert!(c.classifier_weight < 0.5, "{c:?}");
         // With the classifier instead: 8 and 9 expert.
         let labels = [(8, true), (9, true), (10, false), (11, false)];
-        let c = calibrate(&returns, &classifier, &labels);
+        let c = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf);
         assert!(c.classifier_weight > 0.5, "{c:?}");
         // More experts below the median than above it: the threshold comes down to them.
         let labels = [(7, true), (6, true), (12, true)];
-        let c = calibrate(&returns, &rank_scores(&returns), &labels);
+        let c = calibrate(
+            &returns,
+            &rank_scores(&returns),
+            &labels,
+            ReviewThreshold::FromLabels,
+        );
+        assert_eq!(c.errors, 0);
+        let fixed = calibrate(
+            &returns,
+            &rank_scores(&returns),
+            &labels,
+            ReviewThreshold::TopHalf,
+        );
+        assert_eq!((fixed.theta, fixed.errors), (0.5, 2));
         assert_eq!(c.errors, 0);
         assert!(c.theta <= 0.325 + 1e-9 && c.theta > 0.275, "{c:?}");
     }
@@ -468,12 +502,17 @@ mod tests {
                 .map(|(e, x)| (e % n, x))
                 .filter(|(e, _)| seen.insert(*e))
                 .collect();
-            let c = calibrate(&returns, &classifier, &labels);
             let q = fused_quantiles(&returns, &classifier);
             let default_errors = labels.iter().filter(|&&(e, x)| (q[e] >= 0.5) != x).count();
-            proptest::prop_assert!(c.errors <= default_errors);
-            proptest::prop_assert!((0.0..=1.0).contains(&c.classifier_weight));
-            proptest::prop_assert!(c.theta > 0.0 && c.theta <= 1.0);
+            let fixed = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf);
+            let moved = calibrate(&returns, &classifier, &labels, ReviewThreshold::FromLabels);
+            proptest::prop_assert!(moved.errors <= fixed.errors);
+            proptest::prop_assert!(fixed.errors <= default_errors);
+            proptest::prop_assert_eq!(fixed.theta, 0.5);
+            for c in [fixed, moved] {
+                proptest::prop_assert!((0.0..=1.0).contains(&c.classifier_weight));
+                proptest::prop_assert!(c.theta > 0.0 && c.theta <= 1.0);
+            }
         }
     }
 

@@ -7,7 +7,7 @@
 //! default (`workspace::Recipe::Robust`: Sift's loop, then the rank of the return fused with
 //! the classifier's, [`fusion`]). Every run reports per-episode uncertainty and label-free
 //! diagnostics. An analyst's review labels ([`ReviewLabels`]) are positives and negatives in
-//! every turn, select themselves, and choose the fusion's weight and threshold. The run is
+//! every turn, select themselves, and choose the fusion's weight. The run is
 //! pure, seeded and cancellable, and reports progress through a callback.
 
 pub mod config;

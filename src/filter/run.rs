@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
 use super::fusion::{
-    Calibration, EQUAL_WEIGHT, Fit, ViewSeparation, calibrate, rank_scores, standardise,
-    weighted_fused_quantiles,
+    Calibration, EQUAL_WEIGHT, Fit, ReviewThreshold, ViewSeparation, calibrate, rank_scores,
+    standardise, weighted_fused_quantiles,
 };
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
@@ -231,7 +231,7 @@ pub struct ReviewRecord {
     pub experts: usize,
     /// Episodes reviewed as not expert.
     pub not_experts: usize,
-    /// The fused rank's weight and threshold the labels chose (the default recipe only).
+    /// The fused rank's weight the labels chose, and its threshold (the default recipe only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
 }
@@ -545,18 +545,12 @@ impl FilterOutcome {
     }
 }
 
-/// The share of the real negatives drawn from the reviewed non-experts, when there are any.
-const REVIEWED_NEGATIVE_SHARE: f64 = 0.5;
-
 /// What the negatives are drawn from in one turn.
 struct Sampler<'a> {
     pos_rows: &'a [u32],
     other_rows: &'a [u32],
     /// Transitions of the least confident episodes (the reviewed non-experts among them).
     neg_rows: &'a [u32],
-    /// Transitions of the reviewed non-experts: half of the real negatives when there are any
-    /// (the analyst's hard negatives: episodes the classifier took for experts).
-    reviewed_neg_rows: &'a [u32],
     low: &'a [f32],
     high: &'a [f32],
     mix: NegativeMix,
@@ -577,7 +571,6 @@ fn train_member(
         pos_rows,
         other_rows,
         neg_rows,
-        reviewed_neg_rows,
         low,
         high,
         mix,
@@ -654,14 +647,7 @@ fn train_member(
             match kind {
                 NegativeKind::RandomStatePositiveAction => ar.copy_from_slice(ds.action_row(pos)),
                 NegativeKind::LowConfidenceTransition => {
-                    let from = if !reviewed_neg_rows.is_empty()
-                        && rng.random_bool(REVIEWED_NEGATIVE_SHARE)
-                    {
-                        reviewed_neg_rows
-                    } else {
-                        neg_rows
-                    };
-                    let neg = from[rng.random_range(0..from.len())] as usize;
+                    let neg = neg_rows[rng.random_range(0..neg_rows.len())] as usize;
                     xs.copy_from_slice(ds.obs_row(neg));
                     ar.copy_from_slice(ds.action_row(neg));
                 }
@@ -898,10 +884,6 @@ fn held_out_view(
         );
         let pos_rows = rows_of(ds, pos.iter().copied());
         let neg_rows = rows_of(ds, negatives.iter().copied());
-        let reviewed_neg_rows = rows_of(
-            ds,
-            (0..n_episodes).filter(|&e| labelled(e) && review.labels.get(&e) == Some(&false)),
-        );
         let other_rows = rows_of(ds, (0..n_episodes).filter(|&e| !is_positive(e)));
         let seed = config
             .seed
@@ -914,7 +896,6 @@ fn held_out_view(
                 pos_rows: &pos_rows,
                 other_rows: &other_rows,
                 neg_rows: &neg_rows,
-                reviewed_neg_rows: &reviewed_neg_rows,
                 low: sampling.low,
                 high: sampling.high,
                 mix: sampling.mix,
@@ -1099,10 +1080,6 @@ fn run_on_pool(
                 pos_rows = rows_of(ds, positives.iter().copied());
             }
             let neg_rows = rows_of(ds, negatives.iter().copied().filter(|&e| trains_on(e)));
-            let reviewed_neg_rows = rows_of(
-                ds,
-                reviewed_negatives.iter().copied().filter(|&e| trains_on(e)),
-            );
             let other_rows = rows_of(
                 ds,
                 (0..n_episodes).filter(|&e| !is_positive[e] && trains_on(e)),
@@ -1122,7 +1099,6 @@ fn run_on_pool(
                         pos_rows: &pos_rows,
                         other_rows: &other_rows,
                         neg_rows: &neg_rows,
-                        reviewed_neg_rows: &reviewed_neg_rows,
                         low: &low,
                         high: &high,
                         mix,
@@ -1281,7 +1257,7 @@ fn run_on_pool(
                 cancel,
                 progress,
             )?;
-            let c = calibrate(&returns, &view, &reviewed);
+            let c = calibrate(&returns, &view, &reviewed, ReviewThreshold::TopHalf);
             weight = c.classifier_weight;
             theta = c.theta;
             // The ranks the threshold was chosen on (the reviewed episodes select themselves
@@ -1678,16 +1654,13 @@ mod tests {
         let record = r.review.as_ref().unwrap();
         assert_eq!((record.experts, record.not_experts), (1, 2));
         assert_eq!(record.file.as_deref(), Some("r.review.csv"));
-        // The labels said the top half reaches too far: the threshold rose, every expert is
-        // still in and no weak episode is that the plain run left out.
+        // The threshold stays at the top half (the default takes half the episodes for expert);
+        // the labels chose the weight, and every expert is still in.
         let c = record.calibration.unwrap();
-        assert!(c.theta > 0.5, "{c:?}");
-        assert_eq!(r.theta_conf, c.theta);
-        for (e, (new, old)) in r.episodes.iter().zip(&plain.episodes).enumerate() {
+        assert_eq!((r.theta_conf, c.theta, c.errors), (0.5, 0.5, 0), "{c:?}");
+        for (e, score) in r.episodes.iter().enumerate() {
             if expert[e] {
-                assert!(new.selected, "expert {e} left out");
-            } else if !new.reviewed {
-                assert!(!new.selected || old.selected, "weak episode {e} let in");
+                assert!(score.selected, "expert {e} left out");
             }
         }
         // An analyst may overrule everything: expert 39, the highest return (a seed), is not
