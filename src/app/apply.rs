@@ -26,7 +26,25 @@ impl SiftApp {
                 let name = state::display_name(&request.dataset);
                 match Job::spawn("sift-load", ctx, format!("opening {name}"), move |r| {
                     let stage = |t: &str| r.progress(LoadMsg::Stage(t.to_string()));
-                    match Workspace::open(&request.open_request(), &stage) {
+                    let open = request.open_request();
+                    let opened = match Workspace::open(&open, &stage) {
+                        // A review file that cannot be read must not keep the data closed,
+                        // nor be overwritten by the next label: open without one, and say so.
+                        Err(e @ sift::SiftError::Review { .. }) => {
+                            let without = sift::workspace::OpenRequest {
+                                review: sift::workspace::ReviewChoice::Without,
+                                ..open
+                            };
+                            Workspace::open(&without, &stage).map(|mut ws| {
+                                ws.warnings.push(format!(
+                                    "{e}; labels are not kept until the file is fixed"
+                                ));
+                                ws
+                            })
+                        }
+                        other => other,
+                    };
+                    match opened {
                         Ok(v) => r.send(LoadMsg::Done(Box::new(v))),
                         Err(e) => r.send(LoadMsg::Failed(e.to_string())),
                     }

@@ -712,3 +712,36 @@ fn the_last_dataset_theta_layout_and_sort_are_remembered() {
     run_until(&mut h, "the reload", |a| a.state.data.is_some());
     assert_eq!(h.state().state.theta, 0.8);
 }
+
+#[test]
+fn a_broken_review_file_opens_the_data_without_it_and_is_never_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = dir.path().join("sample.review.csv");
+    let broken = "episode,is_expert\n3,yes\n";
+    std::fs::write(&review, broken).unwrap();
+    let mut h = loaded_sample_reviewing(&review);
+    let app = h.state();
+    assert!(app.state.data.as_ref().unwrap().review.is_none());
+    assert!(
+        app.state
+            .log
+            .iter()
+            .any(|l| l.text.contains("line 2") && l.text.contains("not kept")),
+        "{:?}",
+        app.state.log
+    );
+    h.state_mut().push(Command::SetOverride(4, Some(true)));
+    h.run_steps(2);
+    assert!(
+        h.state()
+            .state
+            .log
+            .iter()
+            .any(|l| l.text.starts_with("review:"))
+    );
+    assert!(
+        h.state().state.overrides.get(&4).is_none(),
+        "nothing pinned"
+    );
+    assert_eq!(std::fs::read_to_string(&review).unwrap(), broken);
+}
