@@ -740,7 +740,7 @@ fn a_broken_review_file_opens_the_data_without_it_and_is_never_overwritten() {
             .any(|l| l.text.starts_with("review:"))
     );
     assert!(
-        h.state().state.overrides.get(&4).is_none(),
+        !h.state().state.overrides.contains_key(&4),
         "nothing pinned"
     );
     assert_eq!(std::fs::read_to_string(&review).unwrap(), broken);
