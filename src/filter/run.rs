@@ -219,6 +219,15 @@ impl ReviewLabels {
         let experts = self.labels.values().filter(|&&v| v).count();
         (experts, self.labels.len() - experts)
     }
+
+    /// The episodes reviewed as `expert` (true) or as not expert (false), ascending.
+    fn labelled(&self, expert: bool) -> Vec<usize> {
+        self.labels
+            .iter()
+            .filter(|&(_, &v)| v == expert)
+            .map(|(&e, _)| e)
+            .collect()
+    }
 }
 
 /// What RESULT.json records of the review a run honoured.
@@ -265,15 +274,15 @@ fn seed_episodes(
     returns: &[f64],
     rule: &SeedRule,
     review: &ReviewLabels,
+    usable_reward: bool,
 ) -> Vec<usize> {
     // Without a usable reward (every return the same) a return seed would be arbitrary: the
     // reviewed experts are the only evidence of what an expert does.
-    let usable_reward = returns.iter().any(|&r| r != returns[0]);
-    if !usable_reward && review.counts().0 > 0 {
-        return reviewed_experts(review);
+    if !usable_reward {
+        return review.labelled(true);
     }
     match *rule {
-        SeedRule::Reviewed => reviewed_experts(review),
+        SeedRule::Reviewed => review.labelled(true),
         SeedRule::TopFraction { fraction } => top_fraction(returns, fraction),
         SeedRule::RewardRule {
             last_steps,
@@ -298,19 +307,26 @@ fn seed_episodes(
     }
 }
 
-fn reviewed_experts(review: &ReviewLabels) -> Vec<usize> {
-    review
-        .labels
-        .iter()
-        .filter(|&(_, &v)| v)
-        .map(|(&e, _)| e)
-        .collect()
+/// The real negatives of a classifier: `first` (the reviewed non-experts it may learn from),
+/// then the `n_neg` lowest-`ranking` episodes that are neither positive nor reviewed (ties by
+/// index), in that order (the order their rows are drawn from).
+fn real_negatives(
+    first: Vec<usize>,
+    ranking: &[f64],
+    n_neg: usize,
+    excluded: impl Fn(usize) -> bool,
+) -> Vec<usize> {
+    let mut by_rank: Vec<usize> = (0..ranking.len()).collect();
+    by_rank.sort_by(|&a, &b| ranking[a].total_cmp(&ranking[b]).then(a.cmp(&b)));
+    let mut negatives = first;
+    negatives.extend(by_rank.into_iter().filter(|&e| !excluded(e)).take(n_neg));
+    negatives
 }
 
 /// `positives` with every reviewed expert in and every reviewed non-expert out (ascending).
 fn with_review(mut positives: Vec<usize>, review: &ReviewLabels) -> Vec<usize> {
     positives.retain(|e| review.labels.get(e) != Some(&false));
-    positives.extend(reviewed_experts(review));
+    positives.extend(review.labelled(true));
     positives.sort_unstable();
     positives.dedup();
     positives
@@ -870,17 +886,13 @@ fn held_out_view(
         }
         let is_positive = |e: usize| pos.binary_search(&e).is_ok();
         // The other reviewed non-experts, then the least confident unreviewed episodes.
-        let n_neg = (n_episodes as f64 * config.low_confidence_fraction).floor() as usize;
-        let mut by_rank: Vec<usize> = (0..n_episodes).collect();
-        by_rank.sort_by(|&a, &b| fused[a].total_cmp(&fused[b]).then(a.cmp(&b)));
-        let mut negatives: Vec<usize> = (0..n_episodes)
-            .filter(|&e| labelled(e) && review.labels.get(&e) == Some(&false))
-            .collect();
-        negatives.extend(
-            by_rank
-                .into_iter()
-                .filter(|&e| !is_positive(e) && !review.labels.contains_key(&e))
-                .take(n_neg),
+        let negatives = real_negatives(
+            (0..n_episodes)
+                .filter(|&e| labelled(e) && review.labels.get(&e) == Some(&false))
+                .collect(),
+            &fused,
+            n_negatives(config, n_episodes),
+            |e| is_positive(e) || review.labels.contains_key(&e),
         );
         let pos_rows = rows_of(ds, pos.iter().copied());
         let neg_rows = rows_of(ds, negatives.iter().copied());
@@ -911,6 +923,11 @@ fn held_out_view(
         }
     }
     Ok(view)
+}
+
+/// How many of the least confident episodes serve as real negatives.
+fn n_negatives(config: &FilterConfig, n_episodes: usize) -> usize {
+    (n_episodes as f64 * config.low_confidence_fraction).floor() as usize
 }
 
 /// Marks the reviewed episodes and makes their selection their label.
@@ -972,7 +989,7 @@ fn run_on_pool(
                 .into(),
         });
     }
-    let mut positives = seed_episodes(ds, &returns, &config.seed_rule, review);
+    let mut positives = seed_episodes(ds, &returns, &config.seed_rule, review, usable_reward);
     if positives.is_empty() {
         return Err(SiftError::FilterSetting {
             setting: "seed_rule",
@@ -990,12 +1007,7 @@ fn run_on_pool(
     };
     let (low, high) = ds.layout().obs_bounds();
     let mut mix = config.negatives;
-    let reviewed_negatives: Vec<usize> = review
-        .labels
-        .iter()
-        .filter(|&(_, &v)| !v)
-        .map(|(&e, _)| e)
-        .collect();
+    let reviewed_negatives = review.labelled(false);
     if !reviewed_negatives.is_empty() && mix.low_confidence_transition <= 0.0 {
         // Reviewed non-experts are real negatives in every recipe: one without them draws
         // them as often as each of its other kinds.
@@ -1054,17 +1066,11 @@ fn run_on_pool(
         } else {
             scores.iter().map(|s| s.confidence).collect()
         };
-        let n_neg = (n_episodes as f64 * config.low_confidence_fraction).floor() as usize;
-        let mut by_rank: Vec<usize> = (0..n_episodes).collect();
-        by_rank.sort_by(|&a, &b| ranking[a].total_cmp(&ranking[b]).then(a.cmp(&b)));
-        // The reviewed non-experts, then the least confident others in rank order (the order
-        // their rows are drawn from).
-        let mut negatives = reviewed_negatives.clone();
-        negatives.extend(
-            by_rank
-                .into_iter()
-                .filter(|&e| !is_positive[e] && !review.labels.contains_key(&e))
-                .take(n_neg),
+        let negatives = real_negatives(
+            reviewed_negatives.clone(),
+            &ranking,
+            n_negatives(config, n_episodes),
+            |e| is_positive[e] || review.labels.contains_key(&e),
         );
         let members = config.ensemble.max(1);
         // Per fold: the mean p of its members (the confidences of its episodes), and every
@@ -1427,6 +1433,17 @@ mod tests {
         (ds, expert)
     }
 
+    /// The default's shape on the small network: the min p loop, then the final fusion.
+    fn fusion_config() -> FilterConfig {
+        FilterConfig {
+            statistic: Statistic::Min,
+            threshold: Threshold::Fixed { theta: 0.05 },
+            max_growth: Some(2.0),
+            final_fusion: true,
+            ..small_config()
+        }
+    }
+
     fn small_config() -> FilterConfig {
         FilterConfig {
             seed_rule: SeedRule::TopFraction { fraction: 0.1 },
@@ -1567,13 +1584,7 @@ mod tests {
     #[test]
     fn the_final_fusion_selects_the_top_half_of_the_fused_ranking_with_its_uncertainty() {
         let (ds, expert) = by_construction();
-        let config = FilterConfig {
-            statistic: Statistic::Min,
-            threshold: Threshold::Fixed { theta: 0.05 },
-            max_growth: Some(2.0),
-            final_fusion: true,
-            ..small_config()
-        };
+        let config = fusion_config();
         let r = run(&ds, &config, &AtomicBool::new(false), &mut |_| {})
             .unwrap()
             .result;
@@ -1626,13 +1637,7 @@ mod tests {
     #[test]
     fn reviewed_episodes_select_themselves_and_teach_the_fusion() {
         let (ds, expert) = by_construction();
-        let config = FilterConfig {
-            statistic: Statistic::Min,
-            threshold: Threshold::Fixed { theta: 0.05 },
-            max_growth: Some(2.0),
-            final_fusion: true,
-            ..small_config()
-        };
+        let config = fusion_config();
         let cancel = AtomicBool::new(false);
         let plain = run(&ds, &config, &cancel, &mut |_| {}).unwrap().result;
         // Two weak episodes the top half let in, which the analyst calls not expert, and an
