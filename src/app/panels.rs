@@ -486,6 +486,29 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 ui.weak(
                     "the loop below, then the top half by the fused rank of return and classifier",
                 );
+                ui.horizontal(|ui| {
+                    let task = state.data.as_ref().map(|d| d.task());
+                    let recipe_weight = task.map_or(sift::filter::fusion::EQUAL_WEIGHT, |t| {
+                        sift::workspace::Recipe::Robust.config(t).classifier_weight
+                    });
+                    let mut w = f.classifier_weight.unwrap_or(recipe_weight);
+                    let label = ui.label("classifier weight");
+                    ui.add(
+                        egui::DragValue::new(&mut w)
+                            .range(0.0..=1.0)
+                            .speed(0.01)
+                            .fixed_decimals(2),
+                    )
+                    .labelled_by(label.id)
+                    .on_hover_text(
+                        "The classifier's weight in the fused rank; the return's is 1 minus it. \
+                         The default leans on the return on lift (0.25) and weighs both the \
+                         same on push (0.5)",
+                    );
+                    if w != f.classifier_weight.unwrap_or(recipe_weight) {
+                        f.classifier_weight = Some(w);
+                    }
+                });
             }
             ui.horizontal(|ui| {
                 let label = ui.label("epochs");

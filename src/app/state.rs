@@ -219,6 +219,8 @@ pub struct FilterForm {
     pub statistic: Statistic,
     /// The positives may grow by at most this factor a turn (`None`: no cap).
     pub max_growth: Option<f64>,
+    /// The classifier's weight in the fused rank (`None`: the recipe's for the data's task).
+    pub classifier_weight: Option<f64>,
     /// Seed.
     pub seed: u64,
 }
@@ -247,6 +249,7 @@ impl FilterForm {
             theta,
             statistic: config.statistic,
             max_growth: config.max_growth,
+            classifier_weight: None,
             seed: config.seed,
         }
     }
@@ -281,6 +284,7 @@ impl FilterForm {
                 ThresholdChoice::Fixed(self.theta)
             }),
             max_growth: Some(self.max_growth),
+            classifier_weight: self.classifier_weight,
             ..FilterOptions::default()
         }
     }

@@ -111,6 +111,11 @@ pub struct FilterArgs {
     /// the paper's exact recipe.
     #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
+    /// The classifier's weight in the fused rank the default selects by, in [0, 1]; the
+    /// return's is 1 minus it (default: 0.5 on push, 0.25 on lift, where the return separates
+    /// better than the per-step classifier). With review labels, the labels choose it.
+    #[arg(long)]
+    classifier_weight: Option<f64>,
     /// theta_conf of the loop (default: the recipe's: robust and sift 0.01 on the min p, paper
     /// 0.96 push / 0.95 lift on the mean p). robust then selects the top half by the fused rank
     /// whatever the loop's theta.
@@ -251,6 +256,7 @@ impl FilterArgs {
             ensemble: self.ensemble,
             folds: self.folds,
             precision: Some(self.precision.into()),
+            classifier_weight: self.classifier_weight,
         }
     }
 }
@@ -322,13 +328,25 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         super::common::overwrite(args.output.force),
     )?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
+    let statistic = match result.statistic {
+        Statistic::Fused => {
+            // The weight the run fused with: the review's calibration, else the recipe's.
+            let w = result
+                .review
+                .as_ref()
+                .and_then(|r| r.calibration)
+                .map_or(result.config.classifier_weight, |c| c.classifier_weight);
+            format!("fused rank: return x {:.2} + classifier x {w:.2}", 1.0 - w)
+        }
+        other => other.label().to_string(),
+    };
     outln!(
         "{}: {} of {} episodes selected at theta_conf {} ({}) after {} turns; wrote {}",
         ds.origin().path.display(),
         n_selected,
         ds.n_episodes(),
         result.theta_conf,
-        result.statistic.label(),
+        statistic,
         result.turns.len(),
         args.output.out.display()
     );

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::Task;
+use crate::filter::fusion::EQUAL_WEIGHT;
 use crate::nn::Precision;
 
 /// The highest threshold the adaptive rule may choose (the paper's push theta_conf).
@@ -341,6 +342,11 @@ pub struct FilterConfig {
     /// existed: no.
     #[serde(default)]
     pub final_fusion: bool,
+    /// The classifier's weight in the fused rank, in [0, 1] (the return's is 1 minus it;
+    /// [`crate::filter::fusion::weighted_fused_quantiles`]). Files written before it existed:
+    /// 0.5, the equal sum.
+    #[serde(default = "default_classifier_weight")]
+    pub classifier_weight: f64,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
     /// Arithmetic of the classifier's matrix products (bf16 operands on AMX, f32 sums; results
@@ -377,10 +383,15 @@ impl FilterConfig {
             ensemble: 1,
             folds: 1,
             final_fusion: false,
+            classifier_weight: EQUAL_WEIGHT,
             seed: 0,
             precision: Precision::Bf16,
         }
     }
+}
+
+fn default_classifier_weight() -> f64 {
+    EQUAL_WEIGHT
 }
 
 fn default_folds() -> usize {

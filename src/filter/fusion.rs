@@ -156,7 +156,8 @@ pub enum ReviewThreshold {
 /// that agree best with the reviewed episodes (`(index, is_expert)`, indices into `returns`):
 /// the fewest reviewed episodes on the wrong side, then the fewest (reviewed expert, reviewed
 /// non-expert) pairs in the wrong order, then the least change from the unreviewed fusion
-/// (weight 0.5, the top half), so labels that the default already gets right change nothing.
+/// (`default_weight`, the top half), so labels that the default already gets right change
+/// nothing. The weights tried are [`CLASSIFIER_WEIGHTS`] and `default_weight`.
 /// Reviewed episodes are few and near the threshold (the review queue asks those), so they say
 /// which evidence to trust there; they select themselves anyway.
 pub fn calibrate(
@@ -164,9 +165,10 @@ pub fn calibrate(
     classifier: &[f64],
     reviewed: &[(usize, bool)],
     threshold: ReviewThreshold,
+    default_weight: f64,
 ) -> Calibration {
     let mut best = Calibration {
-        classifier_weight: EQUAL_WEIGHT,
+        classifier_weight: default_weight,
         theta: 0.5,
         errors: 0,
     };
@@ -176,7 +178,12 @@ pub fn calibrate(
         .copied()
         .filter(|&(e, _)| e < returns.len())
         .collect();
-    for &w in &CLASSIFIER_WEIGHTS {
+    let mut weights = CLASSIFIER_WEIGHTS.to_vec();
+    if !weights.contains(&default_weight) {
+        weights.push(default_weight);
+        weights.sort_by(f64::total_cmp);
+    }
+    for &w in &weights {
         let q = weighted_fused_quantiles(returns, classifier, w);
         // Pairs of a reviewed expert and a reviewed non-expert that this weight orders wrong.
         let discordant = reviewed
@@ -201,7 +208,7 @@ pub fn calibrate(
                 .iter()
                 .filter(|&&(e, expert)| (q[e] >= theta) != expert)
                 .count();
-            let change = (w - EQUAL_WEIGHT).abs() + (theta - 0.5).abs();
+            let change = (w - default_weight).abs() + (theta - 0.5).abs();
             let key = (errors, discordant, change);
             let better = key.0 < best_key.0
                 || (key.0 == best_key.0 && key.1 < best_key.1)
@@ -437,11 +444,21 @@ mod tests {
         // Labels on the right side of the top half: weight 0.5, theta 0.5, no error.
         let agreed = [(19, true), (12, true), (3, false), (8, false)];
         for rule in [ReviewThreshold::TopHalf, ReviewThreshold::FromLabels] {
-            let c = calibrate(&returns, &classifier, &agreed, rule);
+            let c = calibrate(&returns, &classifier, &agreed, rule, EQUAL_WEIGHT);
             assert_eq!((c.classifier_weight, c.theta, c.errors), (0.5, 0.5, 0));
+            // A default weight outside the grid stays when the labels agree with it.
+            let c = calibrate(&returns, &classifier, &agreed, rule, 0.25);
+            assert_eq!((c.classifier_weight, c.theta, c.errors), (0.25, 0.5, 0));
         }
         assert_eq!(
-            calibrate(&returns, &classifier, &[], ReviewThreshold::FromLabels).theta,
+            calibrate(
+                &returns,
+                &classifier,
+                &[],
+                ReviewThreshold::FromLabels,
+                EQUAL_WEIGHT
+            )
+            .theta,
             0.5
         );
     }
@@ -457,11 +474,23 @@ mod tests {
         let classifier = rank_scores(&c_view);
         // The labels side with the return: 11 and 10 expert, 9 and 8 not.
         let labels = [(11, true), (10, true), (9, false), (8, false)];
-        let c = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf);
+        let c = calibrate(
+            &returns,
+            &classifier,
+            &labels,
+            ReviewThreshold::TopHalf,
+            EQUAL_WEIGHT,
+        );
         assert!(c.classifier_weight < 0.5, "{c:?}");
         // With the classifier instead: 8 and 9 expert.
         let labels = [(8, true), (9, true), (10, false), (11, false)];
-        let c = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf);
+        let c = calibrate(
+            &returns,
+            &classifier,
+            &labels,
+            ReviewThreshold::TopHalf,
+            EQUAL_WEIGHT,
+        );
         assert!(c.classifier_weight > 0.5, "{c:?}");
         // More experts below the median than above it: the threshold comes down to them.
         let labels = [(7, true), (6, true), (12, true)];
@@ -470,6 +499,7 @@ mod tests {
             &rank_scores(&returns),
             &labels,
             ReviewThreshold::FromLabels,
+            EQUAL_WEIGHT,
         );
         assert_eq!(c.errors, 0);
         let fixed = calibrate(
@@ -477,6 +507,7 @@ mod tests {
             &rank_scores(&returns),
             &labels,
             ReviewThreshold::TopHalf,
+            EQUAL_WEIGHT,
         );
         assert_eq!((fixed.theta, fixed.errors), (0.5, 2));
         assert_eq!(c.errors, 0);
@@ -504,8 +535,8 @@ mod tests {
                 .collect();
             let q = fused_quantiles(&returns, &classifier);
             let default_errors = labels.iter().filter(|&&(e, x)| (q[e] >= 0.5) != x).count();
-            let fixed = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf);
-            let moved = calibrate(&returns, &classifier, &labels, ReviewThreshold::FromLabels);
+            let fixed = calibrate(&returns, &classifier, &labels, ReviewThreshold::TopHalf, EQUAL_WEIGHT);
+            let moved = calibrate(&returns, &classifier, &labels, ReviewThreshold::FromLabels, EQUAL_WEIGHT);
             proptest::prop_assert!(moved.errors <= fixed.errors);
             proptest::prop_assert!(fixed.errors <= default_errors);
             proptest::prop_assert_eq!(fixed.theta, 0.5);

@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
 use super::fusion::{
-    Calibration, EQUAL_WEIGHT, Fit, ReviewThreshold, ViewSeparation, calibrate, rank_scores,
-    standardise, weighted_fused_quantiles,
+    Calibration, Fit, ReviewThreshold, ViewSeparation, calibrate, rank_scores, standardise,
+    weighted_fused_quantiles,
 };
 use crate::dataset::Dataset;
 use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
@@ -1135,7 +1135,7 @@ fn run_on_pool(
             p
         };
         scores = episode_scores(ds, &step_p);
-        set_fused(&mut scores, &returns, EQUAL_WEIGHT);
+        set_fused(&mut scores, &returns, config.classifier_weight);
         fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
         let statistic: Vec<f64> = scores
             .iter()
@@ -1162,7 +1162,7 @@ fn run_on_pool(
                 &recent_models,
                 &returns,
                 (config.statistic, theta),
-                EQUAL_WEIGHT,
+                config.classifier_weight,
             );
             if let Some(first) = &mut first_turn {
                 first.clone_from(&scores);
@@ -1174,7 +1174,7 @@ fn run_on_pool(
             &recent_models,
             &returns,
             (config.statistic, theta),
-            EQUAL_WEIGHT,
+            config.classifier_weight,
         );
         if first_turn.is_none() {
             first_turn = Some(scores.clone());
@@ -1237,12 +1237,12 @@ fn run_on_pool(
         if drifted && let Some(first) = first_turn.take() {
             recent_models = vec![first.clone()];
             scores = first;
-            set_fused(&mut scores, &returns, EQUAL_WEIGHT);
+            set_fused(&mut scores, &returns, config.classifier_weight);
             fit = Fit::new(&[&returns, &classifier_fit_view(&scores)]);
         }
         statistic = Statistic::Fused;
         theta = FUSION_THETA;
-        let mut weight = EQUAL_WEIGHT;
+        let mut weight = config.classifier_weight;
         if !review.labels.is_empty() {
             // The labels choose how much the classifier counts and where the boundary runs.
             let reviewed: Vec<(usize, bool)> =
@@ -1263,7 +1263,13 @@ fn run_on_pool(
                 cancel,
                 progress,
             )?;
-            let c = calibrate(&returns, &view, &reviewed, ReviewThreshold::TopHalf);
+            let c = calibrate(
+                &returns,
+                &view,
+                &reviewed,
+                ReviewThreshold::TopHalf,
+                config.classifier_weight,
+            );
             weight = c.classifier_weight;
             theta = c.theta;
             // The ranks the threshold was chosen on (the reviewed episodes select themselves
@@ -1579,6 +1585,41 @@ mod tests {
                 .map(|e| (e.confidence * 1000.0).round() / 1000.0)
                 .collect::<Vec<_>>()
         );
+    }
+
+    #[test]
+    fn the_classifier_weight_moves_the_fusion_between_the_return_and_the_classifier() {
+        let (ds, _) = by_construction();
+        let returns: Vec<f64> = episode_stats(&ds).iter().map(|s| s.return_).collect();
+        let run_with = |w: f64| {
+            let config = FilterConfig {
+                classifier_weight: w,
+                ..fusion_config()
+            };
+            run(&ds, &config, &AtomicBool::new(false), &mut |_| {})
+                .unwrap()
+                .result
+        };
+        // Weight 0: the fused rank is the return's, so the selection is the top half by return.
+        let r = run_with(0.0);
+        let selected: Vec<usize> = r
+            .episodes
+            .iter()
+            .filter(|e| e.selected)
+            .map(|e| e.index)
+            .collect();
+        assert_eq!(selected, top_fraction(&returns, 0.5));
+        assert_eq!(r.config.classifier_weight, 0.0);
+        // Weight 1: the order of the fused ranks is the classifier view's alone.
+        let r = run_with(1.0);
+        let view = classifier_view(&r.episodes);
+        for a in &r.episodes {
+            for b in &r.episodes {
+                if view[a.index] < view[b.index] {
+                    assert!(a.fused.unwrap() < b.fused.unwrap(), "{a:?} {b:?}");
+                }
+            }
+        }
     }
 
     #[test]

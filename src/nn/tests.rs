@@ -264,7 +264,7 @@ fn the_concatenated_network_passes_its_gradient_check() {
         let l = softmax_cross_entropy(&out, &labels, 2, &mut g);
         (f64::from(l), g)
     };
-    let (_, g) = loss(&mut net, &x, &side);
+    let (loss0, g) = loss(&mut net, &x, &side);
     net.backward(&g);
     let analytic: Vec<Vec<f32>> = net
         .params_and_grads()
@@ -272,6 +272,10 @@ fn the_concatenated_network_passes_its_gradient_check() {
         .map(|(_, g)| g.to_vec())
         .collect();
     let h = 1e-3f32;
+    // The loss is an f32: a central difference cannot resolve a derivative below a few of its
+    // ulps over 2h (about 1e-4 here), and the last ulp depends on the CPU's summation order
+    // (AVX-512 or AVX2 kernels), so a gradient within that of the difference agrees.
+    let resolution = 4.0 * f64::from(f32::EPSILON) * loss0.abs() / (2.0 * f64::from(h));
     let mut worst = 0.0f64;
     for (p, grads) in analytic.iter().enumerate() {
         for i in (0..grads.len()).step_by((grads.len() / 7).max(1)) {
@@ -282,6 +286,9 @@ fn the_concatenated_network_passes_its_gradient_check() {
             };
             let numeric = (probe(h) - probe(-h)) / (2.0 * f64::from(h));
             let a = f64::from(grads[i]);
+            if (a - numeric).abs() <= resolution {
+                continue;
+            }
             let err = (a - numeric).abs() / (2e-3 + numeric.abs().max(a.abs()));
             if err > 2e-2 {
                 eprintln!("param {p}[{i}]: analytic {a}, numeric {numeric}");

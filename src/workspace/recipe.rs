@@ -7,8 +7,16 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::Task;
 use crate::error::{Result, SiftError};
 use crate::filter::config::{ADAPTIVE_CAP, REAL_NEGATIVE_WEIGHT};
+use crate::filter::fusion::EQUAL_WEIGHT;
 use crate::filter::{EpochSize, FilterConfig, NegativeMix, SeedRule, Statistic, Threshold};
 use crate::nn::Precision;
+
+/// The classifier's weight in the default recipe's fused rank on lift (the return's: 0.75).
+/// Chosen on the tuning sets lift-dev-40, lift-sim-mixed-dev and lift-tune-far (docs/RESULTS.md):
+/// every weight from 0.2 to 0.3 kept each set's worst seed at or above the top half by return,
+/// the equal weight did not; on the earlier held-out lift sets the equal weight lost 3-15
+/// points to the return alone.
+pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 
 /// A named set of filter settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -19,9 +27,9 @@ pub enum Recipe {
     /// x2), then the top half of the episodes by the fused rank of their return and the last
     /// classifier's mean and min p ([`Statistic::Fused`] >= 0.5; the first turn's classifier
     /// where the last one drifted from the return). The return carries lift, where the
-    /// per-step classifier cannot tell the checkpoints apart; the classifier carries push,
-    /// where experts fail and weak checkpoints succeed. Below the top half by return where the
-    /// return alone is nearly perfect (the held-out lift set, docs/RESULTS.md).
+    /// per-step classifier cannot tell the checkpoints apart: there the classifier weighs
+    /// [`LIFT_CLASSIFIER_WEIGHT`] and the return the rest; the classifier carries push, where
+    /// experts fail and weak checkpoints succeed: there the two weigh the same.
     #[default]
     Robust,
     /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
@@ -58,6 +66,10 @@ impl Recipe {
                 config.negatives.low_confidence_transition = REAL_NEGATIVE_WEIGHT;
                 config.max_growth = Some(2.0);
                 config.final_fusion = true;
+                config.classifier_weight = match task {
+                    Task::Push => EQUAL_WEIGHT,
+                    Task::Lift => LIFT_CLASSIFIER_WEIGHT,
+                };
             }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
@@ -130,6 +142,8 @@ pub struct FilterOptions {
     pub folds: Option<usize>,
     /// Arithmetic of the matrix products.
     pub precision: Option<Precision>,
+    /// The classifier's weight in the fused rank, in [0, 1].
+    pub classifier_weight: Option<f64>,
 }
 
 fn setting(setting: &'static str, message: String) -> SiftError {
@@ -232,6 +246,17 @@ impl FilterOptions {
         if let Some(p) = self.precision {
             config.precision = p;
         }
+        if let Some(w) = self.classifier_weight {
+            if !(0.0..=1.0).contains(&w) {
+                return Err(setting(
+                    "classifier_weight",
+                    format!(
+                        "{w}: a weight in [0, 1] (0: the return alone, 1: the classifier alone)"
+                    ),
+                ));
+            }
+            config.classifier_weight = w;
+        }
         Ok(config)
     }
 }
@@ -255,6 +280,28 @@ mod tests {
             Recipe::Paper.config(Task::Lift),
             FilterConfig::for_task(Task::Lift)
         );
+    }
+
+    #[test]
+    fn the_default_leans_on_the_return_on_lift_and_a_weight_outside_0_1_is_refused() {
+        assert_eq!(Recipe::Robust.config(Task::Push).classifier_weight, 0.5);
+        assert_eq!(
+            Recipe::Robust.config(Task::Lift).classifier_weight,
+            LIFT_CLASSIFIER_WEIGHT
+        );
+        assert_eq!(Recipe::Sift.config(Task::Lift).classifier_weight, 0.5);
+        let options = |w| FilterOptions {
+            classifier_weight: Some(w),
+            ..FilterOptions::default()
+        };
+        assert_eq!(
+            options(0.8).config(Task::Lift).unwrap().classifier_weight,
+            0.8
+        );
+        for bad in [-0.1, 1.5, f64::NAN] {
+            let err = options(bad).config(Task::Push).unwrap_err().to_string();
+            assert!(err.contains("classifier_weight"), "{err}");
+        }
     }
 
     #[test]
