@@ -72,9 +72,9 @@ pub enum RecipeArg {
     /// The default, the most robust measured across push and lift from 40 to 240 episodes:
     /// Sift's classifier loop, then the top half of the episodes by the fused rank of their
     /// return and the last classifier's mean and min p (the first turn's classifier where the
-    /// last one drifted from the return). Above both return baselines on every tuning set and
-    /// the held-out push set, below the top half by return on the held-out lift set
-    /// (docs/RESULTS.md).
+    /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push.
+    /// Above both return baselines on the push sets and the held-out lift set, at or above
+    /// them on the lift tuning sets (docs/RESULTS.md).
     Robust,
     /// The paper's: the mean p, theta_conf 0.96 push / 0.95 lift, synthetic negatives only.
     Paper,
