@@ -328,17 +328,9 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         super::common::overwrite(args.output.force),
     )?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
-    let statistic = match result.statistic {
-        Statistic::Fused => {
-            // The weight the run fused with: the review's calibration, else the recipe's.
-            let w = result
-                .review
-                .as_ref()
-                .and_then(|r| r.calibration)
-                .map_or(result.config.classifier_weight, |c| c.classifier_weight);
-            format!("fused rank: return x {:.2} + classifier x {w:.2}", 1.0 - w)
-        }
-        other => other.label().to_string(),
+    let statistic = match result.fused_classifier_weight() {
+        Some(w) => format!("fused rank: return x {:.2} + classifier x {w:.2}", 1.0 - w),
+        None => result.statistic.label().to_string(),
     };
     outln!(
         "{}: {} of {} episodes selected at theta_conf {} ({}) after {} turns; wrote {}",

@@ -473,24 +473,19 @@ mod tests {
         c_view.swap(9, 10);
         let classifier = rank_scores(&c_view);
         // The labels side with the return: 11 and 10 expert, 9 and 8 not.
-        let labels = [(11, true), (10, true), (9, false), (8, false)];
-        let c = calibrate(
-            &returns,
-            &classifier,
-            &labels,
-            ReviewThreshold::TopHalf,
-            EQUAL_WEIGHT,
-        );
+        let top_half = |labels: &[(usize, bool)]| {
+            calibrate(
+                &returns,
+                &classifier,
+                labels,
+                ReviewThreshold::TopHalf,
+                EQUAL_WEIGHT,
+            )
+        };
+        let c = top_half(&[(11, true), (10, true), (9, false), (8, false)]);
         assert!(c.classifier_weight < 0.5, "{c:?}");
         // With the classifier instead: 8 and 9 expert.
-        let labels = [(8, true), (9, true), (10, false), (11, false)];
-        let c = calibrate(
-            &returns,
-            &classifier,
-            &labels,
-            ReviewThreshold::TopHalf,
-            EQUAL_WEIGHT,
-        );
+        let c = top_half(&[(8, true), (9, true), (10, false), (11, false)]);
         assert!(c.classifier_weight > 0.5, "{c:?}");
         // More experts below the median than above it: the threshold comes down to them.
         let labels = [(7, true), (6, true), (12, true)];

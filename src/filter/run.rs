@@ -161,6 +161,20 @@ pub struct FilterResult {
     pub overrides: Vec<SelectionEntry>,
 }
 
+impl FilterResult {
+    /// The classifier's weight in the fused rank this result selected by: the review's
+    /// calibration where labels chose it, else the config's; `None` when it selected by
+    /// another statistic.
+    pub fn fused_classifier_weight(&self) -> Option<f64> {
+        (self.statistic == Statistic::Fused).then(|| {
+            self.review
+                .as_ref()
+                .and_then(|r| r.calibration)
+                .map_or(self.config.classifier_weight, |c| c.classifier_weight)
+        })
+    }
+}
+
 /// A run's label-free account of itself, from the mixture fit of the last turn
 /// ([`super::fusion`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -1610,6 +1624,7 @@ mod tests {
             .collect();
         assert_eq!(selected, top_fraction(&returns, 0.5));
         assert_eq!(r.config.classifier_weight, 0.0);
+        assert_eq!(r.fused_classifier_weight(), Some(0.0));
         // Weight 1: the order of the fused ranks is the classifier view's alone.
         let r = run_with(1.0);
         let view = classifier_view(&r.episodes);
