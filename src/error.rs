@@ -136,6 +136,16 @@ pub enum SiftError {
         /// What went wrong.
         message: String,
     },
+    /// A LeRobot dataset's metadata or data does not follow the v3.0 format.
+    #[error("{path}: LeRobot dataset: {field}: {message}")]
+    LeRobot {
+        /// The file (info.json, a parquet file) or the dataset folder.
+        path: PathBuf,
+        /// The part of the format: a JSON key, a column, a feature.
+        field: String,
+        /// What is wrong, in the format's words.
+        message: String,
+    },
     /// The labels sidecar does not match the dataset or cannot be parsed.
     #[error("{path}: labels: {message}")]
     Labels {
@@ -233,6 +243,7 @@ impl SiftError {
             SiftError::NonFinite { .. } => "NonFinite",
             SiftError::UnknownObsDim { .. } => "UnknownObsDim",
             SiftError::Layout { .. } => "Layout",
+            SiftError::LeRobot { .. } => "LeRobot",
             SiftError::Labels { .. } => "Labels",
             SiftError::Review { .. } => "Review",
             SiftError::ResultFile { .. } => "ResultFile",

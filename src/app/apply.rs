@@ -257,6 +257,7 @@ impl SiftApp {
             Command::EditExport(f) => s.export_form = f,
             Command::EditOpenPath(p) => s.open_path = p,
             Command::EditScene(scene) => s.scene = scene,
+            Command::ChooseFeature(name) => s.feature_plot = name,
             Command::ResetCamera => s.scene.camera = state::Camera::default(),
             Command::OpenInRerun => self.open_in_rerun(ctx),
             Command::BrowseExport => {
@@ -628,9 +629,15 @@ fn set_dataset(s: &mut AppState, view: Workspace) {
     s.playback = state::Playback::default();
     s.cache = state::EpisodeCache::default();
     if s.export_form.path.is_empty() {
+        // A LeRobot source exports as LeRobot by default (a folder, no extension).
+        let lerobot = view.ds.lerobot().is_some();
+        if lerobot {
+            s.export_form.format = sift::export::ExportFormat::LeRobot;
+        }
+        let suffix = if lerobot { "" } else { ".zarr" };
         s.export_form.path = view
             .path
-            .with_file_name(format!("{}-selected.zarr", view.stem()))
+            .with_file_name(format!("{}-selected{suffix}", view.stem()))
             .display()
             .to_string();
     }

@@ -67,7 +67,16 @@ impl SiftApp {
                 ui.heading("Episode");
                 plots::detail_ui(ui, &self.state, out);
                 ui.separator();
-                view3d::scene_ui(ui, &self.state, out);
+                let arena = self
+                    .state
+                    .data
+                    .as_ref()
+                    .is_none_or(|d| d.ds.layout().is_trifinger());
+                if arena {
+                    view3d::scene_ui(ui, &self.state, out);
+                } else {
+                    plots::features_ui(ui, &self.state, out);
+                }
             });
         egui::CentralPanel::default().show(ui, |ui| {
             if self.state.data.is_none() {

@@ -587,8 +587,18 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 ui.radio_value(&mut f.format, ExportFormat::V1, "v1 .zarr");
                 ui.radio_value(&mut f.format, ExportFormat::Npz, ".npz");
                 ui.radio_value(&mut f.format, ExportFormat::Mcap, ".mcap");
+                ui.radio_value(&mut f.format, ExportFormat::LeRobot, "LeRobot");
             });
-            ui.checkbox(&mut f.augment, "x3 with the -120 / -240 copies");
+            // The rotated copies come from the arena's symmetry: TriFinger data only.
+            let trifinger = state
+                .data
+                .as_ref()
+                .is_none_or(|d| d.ds.layout().is_trifinger());
+            if trifinger {
+                ui.checkbox(&mut f.augment, "x3 with the -120 / -240 copies");
+            } else {
+                f.augment = false;
+            }
             ui.checkbox(&mut f.overwrite, "replace an existing target");
             ui.horizontal(|ui| {
                 ui.add(

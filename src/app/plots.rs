@@ -351,15 +351,18 @@ pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         {
             out.push(Command::SetStep(s));
         }
-        ui.label(format!(
-            "t = {:.2} s",
-            step as f32 * sift::trifinger::STEP_DT_S
-        ));
+        let dt_s = ds
+            .lerobot()
+            .map_or(sift::trifinger::STEP_DT_S, |m| (1.0 / m.fps) as f32);
+        ui.label(format!("t = {:.2} s", step as f32 * dt_s));
         #[cfg(feature = "rerun")]
-        if ui
-            .button("Open in Rerun")
-            .on_hover_text("Spawn the Rerun viewer (or save an .rrd when `rerun` is not on PATH)")
-            .clicked()
+        if ds.layout().is_trifinger()
+            && ui
+                .button("Open in Rerun")
+                .on_hover_text(
+                    "Spawn the Rerun viewer (or save an .rrd when `rerun` is not on PATH)",
+                )
+                .clicked()
         {
             out.push(Command::OpenInRerun);
         }
@@ -368,7 +371,9 @@ pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         "episode {}  return {:.1}  {}",
         data.file_index(e),
         data.returns[e],
-        if data.success[e] {
+        if !ds.layout().is_trifinger() {
+            ""
+        } else if data.success[e] {
             "success"
         } else {
             "no success"
@@ -432,4 +437,73 @@ pub fn detail_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     if probabilities.is_none() && data.confidence.is_some() {
         ui.weak("Per-step p(expert) is not stored with this result.");
     }
+}
+
+/// The focused episode's features by name (data without a 3D arena): a feature chosen from the
+/// observation and action features, one line per component, the step cursor across.
+pub fn features_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
+    let (Some(data), Some(e)) = (&state.data, state.playback.episode) else {
+        return;
+    };
+    let ds = &data.ds;
+    let layout = ds.layout();
+    let features: Vec<(&sift::dataset::Feature, bool)> = layout
+        .features()
+        .iter()
+        .map(|f| (f, false))
+        .chain(layout.action_features().iter().map(|f| (f, true)))
+        .collect();
+    let Some(&(chosen, is_action)) = features
+        .iter()
+        .find(|(f, _)| f.name == state.feature_plot)
+        .or(features.first())
+    else {
+        return;
+    };
+    ui.horizontal(|ui| {
+        ui.label("feature");
+        egui::ComboBox::from_id_salt("feature_plot")
+            .selected_text(&chosen.name)
+            .show_ui(ui, |ui| {
+                for (f, _) in &features {
+                    if ui
+                        .selectable_label(f.name == chosen.name, &f.name)
+                        .clicked()
+                    {
+                        out.push(Command::ChooseFeature(f.name.clone()));
+                    }
+                }
+            });
+        ui.weak(format!("{} components", chosen.range.len()));
+    });
+    let ep = ds.episodes()[e];
+    let step = state.playback.step.min(ep.len.saturating_sub(1));
+    Plot::new("feature_plot")
+        .legend(Legend::default())
+        .x_axis_label("step")
+        .allow_scroll(false)
+        .height(ui.available_height().max(120.0))
+        .show(ui, |plot_ui| {
+            for (k, col) in chosen.range.clone().enumerate() {
+                let name = chosen
+                    .component_names
+                    .get(k)
+                    .cloned()
+                    .unwrap_or_else(|| format!("{}[{k}]", chosen.name));
+                let points: PlotPoints = ep
+                    .rows()
+                    .enumerate()
+                    .map(|(i, r)| {
+                        let row = if is_action {
+                            ds.action_row(r)
+                        } else {
+                            ds.obs_row(r)
+                        };
+                        [i as f64, f64::from(row[col])]
+                    })
+                    .collect();
+                plot_ui.line(Line::new(name, points));
+            }
+            plot_ui.vline(VLine::new("cursor", step as f64).color(palette::THETA));
+        });
 }

@@ -185,6 +185,12 @@ impl EpisodeCache {
         let Some(ep) = view.ds.episodes().get(episode) else {
             return;
         };
+        if !view.ds.layout().is_trifinger() {
+            // No arena, no rotations: the feature plots read the dataset directly.
+            self.rows = Default::default();
+            self.episode = Some(episode);
+            return;
+        }
         let d = view.ds.obs_dim();
         let raw = &view.ds.observations()[ep.start * d..(ep.start + ep.len) * d];
         let symmetry = Symmetry::new(view.ds.layout());
@@ -410,6 +416,9 @@ pub struct AppState {
     pub theta_handle: Option<ThetaHandle>,
     /// The review mode.
     pub review: ReviewState,
+    /// The feature whose components the episode panel plots for data without a 3D arena (empty:
+    /// the first feature).
+    pub feature_plot: String,
 }
 
 /// Where the confidence plot maps theta on screen.
@@ -446,6 +455,7 @@ impl Default for AppState {
             playback: Playback::default(),
             scene: SceneState::default(),
             cache: EpisodeCache::default(),
+            feature_plot: String::new(),
             colouring: Colouring::Selection,
             filter_form: FilterForm::default(),
             export_form: ExportForm::default(),
@@ -592,6 +602,8 @@ pub enum Command {
     SaveResult(PathBuf),
     /// Set theta_conf.
     SetTheta(f64),
+    /// Plot this feature's components in the episode panel (data without a 3D arena).
+    ChooseFeature(String),
     /// Set theta_conf to the valley of the confidence histogram.
     AdaptiveTheta,
     /// Apply theta_conf to another statistic of p(expert), keeping the number selected.

@@ -116,7 +116,14 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                     ui.label(data.lens[e].to_string());
                 });
                 row.col(|ui| {
-                    ui.label(if data.success[e] { "yes" } else { "no" });
+                    // Success is the cube at its goal: TriFinger data only.
+                    ui.label(if !data.ds.layout().is_trifinger() {
+                        "–"
+                    } else if data.success[e] {
+                        "yes"
+                    } else {
+                        "no"
+                    });
                 });
                 row.col(|ui| {
                     if has_conf {

@@ -745,3 +745,48 @@ fn a_broken_review_file_opens_the_data_without_it_and_is_never_overwritten() {
     );
     assert_eq!(std::fs::read_to_string(&review).unwrap(), broken);
 }
+
+#[test]
+fn a_lerobot_dataset_opens_with_feature_plots_instead_of_the_arena_and_exports_as_lerobot() {
+    let lerobot =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/lerobot/sample-generic");
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(Some(LoadRequest {
+        dataset: lerobot,
+        // Never beside the shipped fixture.
+        review: Some(dir.path().join("generic.review.csv")),
+        ..LoadRequest::default()
+    }));
+    run_until(&mut h, "the LeRobot dataset to load", |a| {
+        a.state.data.is_some()
+    });
+    assert_eq!(h.state().state.export_form.format, ExportFormat::LeRobot);
+    h.state_mut().push(Command::Focus(2));
+    h.run_steps(3);
+    // The episode panel plots features by name; the arena's toggles are not there.
+    h.get_by_label("observation.state");
+    assert!(h.query_by_label("-120°").is_none());
+    assert!(h.query_by_label("x3 with the -120 / -240 copies").is_none());
+    h.get_by_label("observation.state").click();
+    h.run_steps(2);
+    h.get_by_label("action").click();
+    h.run_steps(2);
+    assert_eq!(h.state().state.feature_plot, "action");
+    // Export two reviewed experts as LeRobot.
+    let target = dir.path().join("subset");
+    export_to(&mut h, &target, ExportFormat::LeRobot, false);
+    for e in [0, 4] {
+        h.state_mut().push(Command::SetOverride(e, Some(true)));
+    }
+    h.run_steps(2);
+    let n = h.state().state.selection.summary.episodes;
+    assert!(n > 0);
+    h.get_by_label(&format!("Export {n} episodes")).click();
+    h.step();
+    run_until(&mut h, "the export to finish", |a| {
+        a.export.is_none() && !a.pending.contains(&Command::Export)
+    });
+    let back = sift::formats::read(&target, &sift::formats::ReadOptions::default()).unwrap();
+    assert_eq!(back.n_episodes(), n);
+    assert!(back.lerobot().is_some());
+}

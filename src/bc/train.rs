@@ -346,6 +346,14 @@ pub fn train(
     cancel: &AtomicBool,
     progress: &mut (dyn FnMut(BcProgress<'_>) + Send),
 ) -> Result<BcOutcome> {
+    if !ds.layout().is_trifinger() {
+        // The policy file and `sift act` speak the TriFinger observation and torques.
+        return Err(SiftError::InvalidArgument(
+            "BC training is for TriFinger data; train on data of other robots with LeRobot \
+             (export it with --format lerobot)"
+                .into(),
+        ));
+    }
     crate::nn::on_worker_thread(|| {
         train_on_pool(ds, episodes, config, provenance, cancel, progress)
     })

@@ -34,7 +34,8 @@ impl LayoutArg {
 /// How to open a dataset; shared by every subcommand that reads one.
 #[derive(Debug, Args)]
 pub struct DatasetArgs {
-    /// The dataset: a v1 `.zarr` (LMDB) directory, a Zarr directory store or an RRC22 `.hdf5`.
+    /// The dataset: a v1 `.zarr` (LMDB) directory, a Zarr directory store, an RRC22 `.hdf5`, a
+    /// Sift `.mcap` or a LeRobot v3.0 folder (recognised by its `meta/info.json`).
     pub dataset: PathBuf,
     /// Load only these episodes, as `START..END` (end exclusive).
     #[arg(long, value_parser = parse_range)]
@@ -48,6 +49,10 @@ pub struct DatasetArgs {
     /// Accept NaN and infinity in the arrays instead of refusing the file.
     #[arg(long)]
     pub allow_nan: bool,
+    /// LeRobot datasets: the 1-D float features that make up the observation, in this order
+    /// (default: `observation.state`, then every other 1-D float `observation.*` by name).
+    #[arg(long, value_delimiter = ',', value_name = "FEATURE,...")]
+    pub obs_features: Option<Vec<String>>,
 }
 
 pub fn parse_range(s: &str) -> Result<Range<usize>, String> {
@@ -84,6 +89,7 @@ impl DatasetArgs {
             episodes: self.episodes.clone(),
             layout: self.layout.map(LayoutArg::kind),
             allow_non_finite: self.allow_nan,
+            obs_features: self.obs_features.clone(),
         }
     }
 }
@@ -212,6 +218,8 @@ pub enum FormatArg {
     Npz,
     /// MCAP: Foxglove transforms and scene plus every transition (readable by Sift again).
     Mcap,
+    /// A LeRobot v3.0 dataset folder (a LeRobot source keeps its columns and videos).
+    Lerobot,
 }
 
 impl FormatArg {
@@ -221,6 +229,7 @@ impl FormatArg {
             FormatArg::Zarr => ExportFormat::V1,
             FormatArg::Npz => ExportFormat::Npz,
             FormatArg::Mcap => ExportFormat::Mcap,
+            FormatArg::Lerobot => ExportFormat::LeRobot,
         }
     }
 }

@@ -1,10 +1,12 @@
 //! `sift bench corrupt`: a seeded corruption campaign against every reader.
 //!
 //! A small base dataset (by default the first episodes of the built-in sample) is written in
-//! each format Sift reads — v1 (Zarr v2 in LMDB), a Zarr v2 directory store, RRC22 HDF5 and
-//! MCAP — and each case applies one seeded mutation to a fresh copy: bit flips, a truncation, a
-//! run of bytes, an absurd 64-bit integer over a header, `.zarray` JSON edits (shapes, chunks,
-//! dtypes, compressors), swapped, dropped or bit-flipped chunks. The copy is then read as
+//! each format Sift reads — v1 (Zarr v2 in LMDB), a Zarr v2 directory store, RRC22 HDF5, MCAP
+//! and a LeRobot v3.0 folder (read with its generic layout) — and each case applies one seeded
+//! mutation to a fresh copy: bit flips, a truncation, a run of bytes, an absurd 64-bit integer
+//! over a header, `.zarray` and `meta/info.json` edits (shapes, chunks, dtypes, compressors,
+//! totals, features), swapped, dropped or bit-flipped chunks, any file of a LeRobot folder
+//! (parquet data and metadata, JSON) damaged. The copy is then read as
 //! `sift validate` reads it, and the case's outcome is one of:
 //!
 //! - `unchanged`: it reads back to exactly the base's arrays (the bytes hit slack or metadata
@@ -51,8 +53,12 @@ pub struct CorruptArgs {
     /// Seed of the campaign (case i uses the stream of (seed, i)).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Formats to attack, comma-separated: v1, zarr, hdf5, mcap.
-    #[arg(long, value_delimiter = ',', default_value = "v1,zarr,hdf5,mcap")]
+    /// Formats to attack, comma-separated: v1, zarr, hdf5, mcap, lerobot.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "v1,zarr,hdf5,mcap,lerobot"
+    )]
     formats: Vec<String>,
     /// Child processes running cases side by side (default: the number of cores).
     #[arg(long)]
@@ -83,6 +89,8 @@ enum Target {
     Zarr,
     Hdf5,
     Mcap,
+    #[serde(rename = "lerobot")]
+    LeRobot,
 }
 
 impl Target {
@@ -92,7 +100,8 @@ impl Target {
             "zarr" => Target::Zarr,
             "hdf5" => Target::Hdf5,
             "mcap" => Target::Mcap,
-            other => bail!("unknown format '{other}' (v1, zarr, hdf5, mcap)"),
+            "lerobot" => Target::LeRobot,
+            other => bail!("unknown format '{other}' (v1, zarr, hdf5, mcap, lerobot)"),
         })
     }
 
@@ -102,6 +111,7 @@ impl Target {
             Target::Zarr => "zarr",
             Target::Hdf5 => "hdf5",
             Target::Mcap => "mcap",
+            Target::LeRobot => "lerobot",
         }
     }
 
@@ -111,6 +121,7 @@ impl Target {
             Target::Zarr => "base-dir.zarr",
             Target::Hdf5 => "base.hdf5",
             Target::Mcap => "base.mcap",
+            Target::LeRobot => "base-lerobot",
         }
     }
 }
@@ -138,6 +149,21 @@ fn write_bases(ds: &Dataset, dir: &Path, targets: &[Target]) -> Result<()> {
                     labels: None,
                 };
                 sift::export::export(ds, &request, &path, &|_, _| Ok(()))?;
+            }
+            Target::LeRobot => {
+                let request = sift::export::ExportRequest {
+                    episodes: (0..ds.n_episodes()).collect(),
+                    augment: false,
+                    format: sift::export::ExportFormat::LeRobot,
+                    overwrite: Overwrite::Refuse,
+                    labels: None,
+                };
+                sift::export::export(ds, &request, &path, &|_, _| Ok(()))?;
+                // Another robot's data: the generic layout, whose checks are LeRobot's own.
+                let info = path.join(formats::lerobot::INFO_FILE);
+                let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&info)?)?;
+                v["robot_type"] = serde_json::json!("corruption_target");
+                std::fs::write(&info, v.to_string())?;
             }
         }
     }
@@ -182,7 +208,7 @@ fn differences(a: &Dataset, b: &Dataset) -> Vec<String> {
             b.observations(),
             a.obs_dim(),
         ),
-        ("actions", a.actions(), b.actions(), 9),
+        ("actions", a.actions(), b.actions(), a.action_dim()),
         ("rewards", a.rewards(), b.rewards(), 1),
     ];
     for (name, x, y, w) in arrays {
@@ -365,6 +391,55 @@ fn edit_zarray(rng: &mut ChaCha8Rng, bytes: &[u8]) -> (Vec<u8>, String) {
     (v.to_string().into_bytes(), format!(".zarray: {what}"))
 }
 
+/// An edit of a LeRobot `meta/info.json`.
+fn edit_info(rng: &mut ChaCha8Rng, bytes: &[u8]) -> (Vec<u8>, String) {
+    let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(bytes) else {
+        return (bytes.to_vec(), "unparsable info.json left alone".into());
+    };
+    let huge = serde_json::json!(1u64 << 60);
+    let what = match rng.random_range(0..9) {
+        0 => {
+            v["total_frames"] = huge;
+            "total_frames = 2^60"
+        }
+        1 => {
+            v["total_episodes"] = serde_json::json!(0);
+            "total_episodes = 0"
+        }
+        2 => {
+            v["fps"] = serde_json::json!(0);
+            "fps = 0"
+        }
+        3 => {
+            v["features"]["observation.state"]["shape"] = serde_json::json!([1u64 << 60]);
+            "observation.state shape [2^60]"
+        }
+        4 => {
+            v["features"]["action"]["shape"] = serde_json::json!([3]);
+            "action shape [3]"
+        }
+        5 => {
+            v["features"]["observation.state"]["dtype"] = serde_json::json!("int64");
+            "observation.state dtype int64"
+        }
+        6 => {
+            if let Some(f) = v["features"].as_object_mut() {
+                f.remove("action");
+            }
+            "action removed"
+        }
+        7 => {
+            v["codebase_version"] = serde_json::json!("v2.1");
+            "codebase_version v2.1"
+        }
+        _ => {
+            v["features"] = serde_json::json!([]);
+            "features a list"
+        }
+    };
+    (v.to_string().into_bytes(), format!("info.json: {what}"))
+}
+
 /// A Zarr-level mutation of a key-value store (LMDB entries or the files of a directory store).
 fn mutate_store(rng: &mut ChaCha8Rng, store: &mut BTreeMap<String, Vec<u8>>) -> String {
     let keys: Vec<String> = store.keys().cloned().collect();
@@ -452,6 +527,12 @@ fn make_case(
             }
             std::fs::write(p, v)?;
         }
+        what
+    } else if target == Target::LeRobot && rng.random_bool(0.25) {
+        copy_tree(&base, &case)?;
+        let info = case.join(formats::lerobot::INFO_FILE);
+        let (new, what) = edit_info(&mut rng, &std::fs::read(&info)?);
+        std::fs::write(&info, new)?;
         what
     } else {
         copy_tree(&base, &case)?;

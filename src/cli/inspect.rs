@@ -7,9 +7,9 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
+use sift::dataset::Dataset;
 use sift::dataset::labels::EpisodeLabel;
 use sift::dataset::stats::{EpisodeStats, Histogram, episode_stats};
-use sift::dataset::{ACTION_DIM, Dataset};
 
 use super::common::DatasetArgs;
 
@@ -40,6 +40,7 @@ impl InspectArgs {
                 layout: None,
                 no_clip: false,
                 allow_nan: false,
+                obs_features: None,
             },
             labels: None,
             json: false,
@@ -65,6 +66,13 @@ struct EpisodeJson<'a> {
 }
 
 #[derive(Serialize)]
+struct FeatureJson {
+    name: String,
+    start: usize,
+    width: usize,
+}
+
+#[derive(Serialize)]
 struct Summary<'a> {
     path: String,
     format: &'a str,
@@ -74,6 +82,17 @@ struct Summary<'a> {
     n_transitions: usize,
     obs_dim: usize,
     action_dim: usize,
+    /// The observation's features: name, first column, width.
+    features: Vec<FeatureJson>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fps: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    robot_type: Option<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    tasks: Vec<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    videos: Vec<String>,
+    has_reward: bool,
     clipped: bool,
     mean_return: f64,
     success_rate: f64,
@@ -104,8 +123,25 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode> {
         n_episodes: ds.n_episodes(),
         n_transitions: ds.n_transitions(),
         obs_dim: ds.obs_dim(),
-        action_dim: ACTION_DIM,
-        clipped: !args.data.no_clip,
+        action_dim: ds.action_dim(),
+        features: ds
+            .layout()
+            .features()
+            .iter()
+            .map(|f| FeatureJson {
+                name: f.name.clone(),
+                start: f.range.start,
+                width: f.range.len(),
+            })
+            .collect(),
+        fps: ds.lerobot().map(|m| m.fps),
+        robot_type: ds
+            .lerobot()
+            .and_then(|m| m.robot_type().map(str::to_string)),
+        tasks: ds.lerobot().map(|m| m.tasks.clone()).unwrap_or_default(),
+        videos: ds.lerobot().map(|m| m.video_keys()).unwrap_or_default(),
+        has_reward: ds.has_reward(),
+        clipped: !args.data.no_clip && ds.layout().is_trifinger(),
         mean_return,
         success_rate,
         labels: labels.as_ref().map(|l| l.path.display().to_string()),
@@ -167,6 +203,38 @@ fn print_text(
             "as stored"
         }
     );
+    if let Some(meta) = ds.lerobot() {
+        outln!(
+            "  LeRobot v3.0: robot {}, {} fps, {} task{}, videos: {}",
+            meta.robot_type().unwrap_or("unknown"),
+            meta.fps,
+            meta.tasks.len(),
+            if meta.tasks.len() == 1 { "" } else { "s" },
+            if s.videos.is_empty() {
+                "none".to_string()
+            } else {
+                s.videos.join(", ")
+            }
+        );
+        if !ds.layout().is_trifinger() {
+            for f in &s.features {
+                outln!(
+                    "    observation {:<32} columns {}..{}",
+                    f.name,
+                    f.start,
+                    f.start + f.width
+                );
+            }
+            outln!(
+                "    action {:<37} {} columns",
+                meta.action_feature,
+                ds.action_dim()
+            );
+        }
+        if !s.has_reward {
+            outln!("  no reward: `sift filter` seeds from review labels (--review)");
+        }
+    }
     if let Some(p) = ds.provenance() {
         let per_copy: Vec<String> = sift::symmetry::Rotation::ALL
             .iter()
@@ -177,11 +245,15 @@ fn print_text(
             .collect();
         outln!("  augmented: {} episodes", per_copy.join(", "));
     }
-    outln!(
-        "  mean return {:.1}, success at the last step {:.0}%",
-        s.mean_return,
-        s.success_rate * 100.0
-    );
+    if ds.layout().is_trifinger() {
+        outln!(
+            "  mean return {:.1}, success at the last step {:.0}%",
+            s.mean_return,
+            s.success_rate * 100.0
+        );
+    } else {
+        outln!("  mean return {:.3}", s.mean_return);
+    }
     if let (Some(path), Some(rows)) = (&s.labels, labels) {
         outln!(
             "  labels {path}: {} expert of {} episodes",

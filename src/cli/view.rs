@@ -19,7 +19,6 @@ pub struct ViewArgs {
     /// Ground-truth labels (default: `<stem>.labels.csv` beside the dataset).
     #[arg(long)]
     pub labels: Option<PathBuf>,
-    /// Use this observation layout instead of detecting it.
     /// The review file the app's labels are kept in (default: `<stem>.review.csv` beside the
     /// dataset, created by the first label).
     #[arg(long)]
@@ -27,6 +26,7 @@ pub struct ViewArgs {
     /// Start in the review mode (the queue's first episode focused and playing).
     #[arg(long)]
     pub review_mode: bool,
+    /// Use this observation layout instead of detecting it (TriFinger files).
     #[arg(long, value_enum)]
     pub layout: Option<super::common::LayoutArg>,
     /// Render once loaded, save a PNG here and exit (works under Xvfb).

@@ -1,4 +1,6 @@
 //! Self-checks of TRIFINGER.md section 3: they tell the layouts apart and catch corrupt files.
+//! Data of other robots (a LeRobot dataset) gets the checks that apply to it: finite values,
+//! timestamps at 1/fps, statistics that agree with the data.
 //!
 //! Each check counts the rows that violate it and remembers the first one, so a report can say
 //! what is wrong and where. Checks run in parallel over episodes.
@@ -130,7 +132,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 fn achieved_goal_matches(layout: &Layout, row: &[f32], tol: f32) -> bool {
     let ag = &row[layout.range(FieldName::AchievedGoal)];
     let object = match layout.task {
-        Task::Push => &row[layout.range(FieldName::ObjectPosition)],
+        Task::Push | Task::Generic => &row[layout.range(FieldName::ObjectPosition)],
         Task::Lift => &row[layout.range(FieldName::ObjectKeypoints)],
     };
     max_abs_diff(ag, object) <= tol
@@ -167,6 +169,103 @@ pub fn best_layout(task: Task, obs: &[f32]) -> (Layout, f64, f64) {
     }
 }
 
+/// LeRobot's tolerance on timestamps (`tolerance_s` of `LeRobotDataset`).
+const TIMESTAMP_TOL_S: f64 = 1e-4;
+/// Relative tolerance of a statistic in `meta/stats.json` against the data (f32 data, f64
+/// statistics: a sum over millions of frames in f32 drifts by about 1e-4).
+const STATS_REL_TOL: f64 = 1e-3;
+
+/// A loaded column of a LeRobot feature: the feature, the component, the value at a row.
+type StatColumn<'a> = (String, usize, Box<dyn Fn(usize) -> f32 + Sync + 'a>);
+
+type Push<'a> = dyn FnMut(&'static str, &'static str, Severity, (usize, usize, Option<usize>)) + 'a;
+
+/// The checks of a LeRobot dataset: timestamps, `next.done`, and `meta/stats.json`.
+fn lerobot_checks(ds: &Dataset, meta: &super::lerobot::LeRobotMeta, push: &mut Push<'_>) {
+    let eps = ds.episodes();
+    let ts = &meta.timestamps_s;
+    let dt_s = 1.0 / meta.fps;
+    push(
+        "timestamps",
+        "within each episode, timestamp steps by 1/fps from the first frame (LeRobot's 1e-4 s \
+         tolerance)",
+        Severity::Error,
+        count_rows(eps, |r, t, _| {
+            let first = f64::from(ts[r - t]);
+            (f64::from(ts[r]) - first - t as f64 * dt_s).abs() > TIMESTAMP_TOL_S
+        }),
+    );
+    if let Some(done) = &meta.done {
+        push(
+            "done",
+            "next.done is true at each episode's last frame and only there",
+            Severity::Info,
+            count_rows(eps, |r, t, len| done[r] != (t + 1 == len)),
+        );
+    }
+    // Statistics: min, max and mean of every loaded feature against meta/stats.json; one
+    // "row" per column. A partial load cannot check statistics of the whole dataset.
+    let Some(stats) = meta.stats.as_ref().filter(|_| !ds.origin().partial) else {
+        return;
+    };
+    let n = ds.n_transitions();
+    let mut columns: Vec<StatColumn<'_>> = Vec::new();
+    let layout = ds.layout();
+    for f in layout.features() {
+        for (i, col) in f.range.clone().enumerate() {
+            columns.push((f.name.clone(), i, Box::new(move |r| ds.obs_row(r)[col])));
+        }
+    }
+    for f in layout.action_features() {
+        for (i, col) in f.range.clone().enumerate() {
+            columns.push((f.name.clone(), i, Box::new(move |r| ds.action_row(r)[col])));
+        }
+    }
+    if let Some(reward) = &meta.reward_feature {
+        columns.push((reward.clone(), 0, Box::new(|r| ds.rewards()[r])));
+    }
+    let mut checked = 0;
+    let mut violations = 0;
+    let mut first = None;
+    for (k, (name, i, value)) in columns.iter().enumerate() {
+        let Some(s) = stats.get(name) else { continue };
+        let stat = |key: &str| {
+            s.get(key)
+                .and_then(|v| v.as_array())
+                .and_then(|a| a.get(*i))
+                .and_then(|v| v.as_f64())
+        };
+        checked += 1;
+        let (lo, hi, sum) = (0..n)
+            .into_par_iter()
+            .map(|r| f64::from(value(r)))
+            .fold(
+                || (f64::INFINITY, f64::NEG_INFINITY, 0.0),
+                |(lo, hi, sum), v| (lo.min(v), hi.max(v), sum + v),
+            )
+            .reduce(
+                || (f64::INFINITY, f64::NEG_INFINITY, 0.0),
+                |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 + b.2),
+            );
+        let mean = sum / n.max(1) as f64;
+        let scale = lo.abs().max(hi.abs()).max(1e-6);
+        let off = |expected: Option<f64>, found: f64| {
+            expected.is_none_or(|e| (e - found).abs() > STATS_REL_TOL * scale)
+        };
+        if off(stat("min"), lo) || off(stat("max"), hi) || off(stat("mean"), mean) {
+            violations += 1;
+            first.get_or_insert(k);
+        }
+    }
+    push(
+        "stats",
+        "meta/stats.json's min, max and mean of each loaded column agree with the data (the \
+         first violation is a column index)",
+        Severity::Error,
+        (checked, violations, first),
+    );
+}
+
 /// Runs every self-check on a dataset.
 pub fn run_checks(ds: &Dataset) -> CheckReport {
     let layout = ds.layout();
@@ -196,6 +295,12 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
                 && ds.rewards()[r].is_finite())
         }),
     );
+    if !layout.is_trifinger() {
+        if let Some(meta) = ds.lerobot() {
+            lerobot_checks(ds, meta, &mut push);
+        }
+        return CheckReport { checks };
+    }
 
     let pa = layout.range(FieldName::PreviousAction);
     push(
@@ -246,6 +351,8 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
                 })
             }),
         ),
+        // Returned above: a generic layout has none of these fields.
+        Task::Generic => {}
     }
 
     let rid = layout.range(FieldName::RobotId).start;

@@ -21,6 +21,9 @@ pub enum Task {
     Push,
     /// Lift the cube to a goal pose; goals are the 8 keypoints of the cube.
     Lift,
+    /// Not a TriFinger task: data of another robot (a LeRobot dataset), whose observation is a
+    /// list of named features without geometry.
+    Generic,
 }
 
 impl Task {
@@ -29,7 +32,14 @@ impl Task {
         match self {
             Task::Push => "push",
             Task::Lift => "lift",
+            Task::Generic => "generic",
         }
+    }
+
+    /// Whether this is one of the TriFinger tasks (the symmetry, the kinematic checks and the 3D
+    /// arena apply).
+    pub fn is_trifinger(self) -> bool {
+        self != Task::Generic
     }
 }
 
@@ -41,6 +51,9 @@ pub enum LayoutKind {
     V1,
     /// rrc_2022_datasets (HDF5), desired goal before the camera block.
     Rrc22,
+    /// A LeRobot v3.0 dataset's features, in the order the reader chose them.
+    #[serde(rename = "lerobot")]
+    LeRobot,
 }
 
 impl LayoutKind {
@@ -49,6 +62,7 @@ impl LayoutKind {
         match self {
             LayoutKind::V1 => "v1",
             LayoutKind::Rrc22 => "rrc22",
+            LayoutKind::LeRobot => "lerobot",
         }
     }
 }
@@ -245,6 +259,27 @@ impl Field {
     }
 }
 
+/// A named block of columns of the observation or the action: a TriFinger field under its
+/// snake_case name, or a feature of a LeRobot dataset (`observation.state`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Feature {
+    /// The feature's name as the source spells it.
+    pub name: String,
+    /// The columns it occupies.
+    pub range: Range<usize>,
+    /// One name per column where the source gives them (LeRobot's `names`), else empty.
+    pub component_names: Vec<String>,
+}
+
+/// Per-column bounds of a generic layout, from the data or its statistics.
+#[derive(Debug, Clone, PartialEq)]
+struct GenericSpace {
+    obs_low: Vec<f32>,
+    obs_high: Vec<f32>,
+    action_low: Vec<f32>,
+    action_high: Vec<f32>,
+}
+
 /// The complete description of one observation layout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
@@ -253,13 +288,26 @@ pub struct Layout {
     /// The release's field order.
     pub kind: LayoutKind,
     fields: Vec<Field>,
+    features: Vec<Feature>,
+    actions: Vec<Feature>,
     obs_dim: usize,
+    action_dim: usize,
+    /// Bounds of a generic layout (`None` for TriFinger, whose bounds are the official space).
+    space: Option<GenericSpace>,
 }
+
+/// What `Layout::field` answers for a layout without TriFinger fields: no columns.
+static NO_FIELD: Field = Field {
+    name: FieldName::RobotId,
+    range: 0..0,
+    role: Role::InvariantScalar,
+    bounds: ROBOT_ID_BOUNDS,
+};
 
 /// Length, role and bounds of each field for a task (order comes separately).
 fn field_spec(task: Task, name: FieldName) -> (usize, Role, Bounds) {
     let goal = match task {
-        Task::Push => (3, Role::SpatialPoint, OBJECT_POSITION_BOUNDS),
+        Task::Push | Task::Generic => (3, Role::SpatialPoint, OBJECT_POSITION_BOUNDS),
         Task::Lift => (N_KEYPOINTS * 3, Role::PointSet, KEYPOINT_BOUNDS),
     };
     match name {
@@ -311,7 +359,8 @@ const CAMERA_BLOCK: [FieldName; 5] = [
 fn field_order(kind: LayoutKind) -> Vec<FieldName> {
     let mut order = vec![FieldName::AchievedGoal, FieldName::PreviousAction];
     match kind {
-        LayoutKind::V1 => {
+        // A LeRobot layout of TriFinger data is written in the v1 order.
+        LayoutKind::V1 | LayoutKind::LeRobot => {
             order.extend(CAMERA_BLOCK);
             order.push(FieldName::DesiredGoal);
         }
@@ -325,8 +374,19 @@ fn field_order(kind: LayoutKind) -> Vec<FieldName> {
 }
 
 impl Layout {
-    /// Builds the layout of a task in a release's field order.
+    /// Builds the layout of a TriFinger task in a release's field order (a generic task or kind
+    /// gets the v1 push order: use [`Layout::generic`] for data of other robots).
     pub fn new(task: Task, kind: LayoutKind) -> Self {
+        let task = if task.is_trifinger() {
+            task
+        } else {
+            Task::Push
+        };
+        let kind = if kind == LayoutKind::LeRobot {
+            LayoutKind::V1
+        } else {
+            kind
+        };
         let mut fields = Vec::with_capacity(FieldName::ALL.len());
         let mut start = 0;
         for name in field_order(kind) {
@@ -339,11 +399,138 @@ impl Layout {
             });
             start += len;
         }
+        let features = fields
+            .iter()
+            .map(|f| Feature {
+                name: f.name.as_str().to_string(),
+                range: f.range.clone(),
+                component_names: Vec::new(),
+            })
+            .collect();
+        let actions = vec![Feature {
+            name: "action".into(),
+            range: 0..ACTION_DIM,
+            component_names: Vec::new(),
+        }];
         Layout {
             task,
             kind,
             fields,
+            features,
+            actions,
             obs_dim: start,
+            action_dim: ACTION_DIM,
+            space: None,
+        }
+    }
+
+    /// The layout of another robot's data: named observation and action features laid end to
+    /// end, with per-column bounds (what random-state negatives draw from and the clip keeps).
+    ///
+    /// The bounds must have one entry per column; `low <= high` is not required of the caller
+    /// (a constant column has equal bounds) but a NaN bound is replaced by 0.
+    pub fn generic(
+        features: Vec<(String, usize, Vec<String>)>,
+        actions: Vec<(String, usize, Vec<String>)>,
+        obs_bounds: (Vec<f32>, Vec<f32>),
+        action_bounds: (Vec<f32>, Vec<f32>),
+    ) -> Self {
+        fn lay(list: Vec<(String, usize, Vec<String>)>) -> (Vec<Feature>, usize) {
+            let mut start = 0;
+            let features = list
+                .into_iter()
+                .map(|(name, len, component_names)| {
+                    let f = Feature {
+                        name,
+                        range: start..start + len,
+                        component_names,
+                    };
+                    start += len;
+                    f
+                })
+                .collect();
+            (features, start)
+        }
+        let (features, obs_dim) = lay(features);
+        let (actions, action_dim) = lay(actions);
+        let fix = |(mut low, mut high): (Vec<f32>, Vec<f32>), n: usize| {
+            low.resize(n, 0.0);
+            high.resize(n, 0.0);
+            for (l, h) in low.iter_mut().zip(high.iter_mut()) {
+                if l.is_nan() {
+                    *l = 0.0;
+                }
+                if h.is_nan() {
+                    *h = 0.0;
+                }
+                if *h < *l {
+                    std::mem::swap(l, h);
+                }
+            }
+            (low, high)
+        };
+        let (obs_low, obs_high) = fix(obs_bounds, obs_dim);
+        let (action_low, action_high) = fix(action_bounds, action_dim);
+        Layout {
+            task: Task::Generic,
+            kind: LayoutKind::LeRobot,
+            fields: Vec::new(),
+            features,
+            actions,
+            obs_dim,
+            action_dim,
+            space: Some(GenericSpace {
+                obs_low,
+                obs_high,
+                action_low,
+                action_high,
+            }),
+        }
+    }
+
+    /// Whether the layout is a TriFinger one (its fields have geometry).
+    pub fn is_trifinger(&self) -> bool {
+        self.space.is_none()
+    }
+
+    /// Number of action columns (9 for TriFinger).
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+
+    /// The observation's named features in column order (a TriFinger layout names its fields).
+    pub fn features(&self) -> &[Feature] {
+        &self.features
+    }
+
+    /// The action's named features in column order.
+    pub fn action_features(&self) -> &[Feature] {
+        &self.actions
+    }
+
+    /// The feature (observation or action) with this name, and whether it is an action.
+    pub fn feature(&self, name: &str) -> Option<(&Feature, bool)> {
+        let obs = self
+            .features
+            .iter()
+            .find(|f| f.name == name)
+            .map(|f| (f, false));
+        obs.or_else(|| {
+            self.actions
+                .iter()
+                .find(|f| f.name == name)
+                .map(|f| (f, true))
+        })
+    }
+
+    /// Per-column lower and upper bounds of the action.
+    pub fn action_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        match &self.space {
+            Some(space) => (space.action_low.clone(), space.action_high.clone()),
+            None => (
+                vec![-MAX_TORQUE_NM; ACTION_DIM],
+                vec![MAX_TORQUE_NM; ACTION_DIM],
+            ),
         }
     }
 
@@ -374,14 +561,14 @@ impl Layout {
         &self.fields
     }
 
-    /// The field with this name (every layout has every field).
+    /// The field with this name: every TriFinger layout has every field; a generic layout has
+    /// none and answers an empty field (no columns), so callers that need TriFinger geometry
+    /// check [`Layout::is_trifinger`] first.
     pub fn field(&self, name: FieldName) -> &Field {
-        // Every layout is built from the same complete list of names, so the search cannot fail;
-        // falling back to the first field keeps this total without a panic path.
         self.fields
             .iter()
             .find(|f| f.name == name)
-            .unwrap_or(&self.fields[0])
+            .unwrap_or(&NO_FIELD)
     }
 
     /// The column range of a field.
@@ -396,6 +583,9 @@ impl Layout {
 
     /// Per-column lower and upper bounds of the observation.
     pub fn obs_bounds(&self) -> (Vec<f32>, Vec<f32>) {
+        if let Some(space) = &self.space {
+            return (space.obs_low.clone(), space.obs_high.clone());
+        }
         let mut low = vec![0.0; self.obs_dim];
         let mut high = vec![0.0; self.obs_dim];
         for field in &self.fields {
@@ -408,7 +598,7 @@ impl Layout {
         (low, high)
     }
 
-    /// Short name such as `push/v1`.
+    /// Short name such as `push/v1` (`generic/lerobot` for other robots).
     pub fn name(&self) -> String {
         format!("{}/{}", self.task.name(), self.kind.name())
     }

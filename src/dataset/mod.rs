@@ -7,6 +7,7 @@
 pub mod checks;
 pub mod labels;
 pub mod layout;
+pub mod lerobot;
 pub mod review;
 pub mod source;
 pub mod stats;
@@ -14,7 +15,7 @@ pub mod stats;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-pub use layout::{ACTION_DIM, Bounds, Field, FieldName, Layout, LayoutKind, Role, Task};
+pub use layout::{ACTION_DIM, Bounds, Feature, Field, FieldName, Layout, LayoutKind, Role, Task};
 pub use source::{RowSource, Tiled};
 
 use crate::error::{Result, SiftError};
@@ -91,6 +92,11 @@ pub struct Dataset {
     episodes: Vec<Episode>,
     origin: Origin,
     provenance: Option<Vec<EpisodeProvenance>>,
+    /// The LeRobot metadata of data read from a LeRobot folder (shared: subsets and clones
+    /// keep pointing at the source's).
+    lerobot: Option<std::sync::Arc<lerobot::LeRobotMeta>>,
+    /// Whether `rewards` came from the source (false: the source has none and they are zero).
+    has_reward: bool,
 }
 
 /// Builds the episode table from `episode_ends` (index of each episode's last step).
@@ -189,11 +195,12 @@ impl Dataset {
                 format!("{n} x {} values", layout.obs_dim()),
             ));
         }
-        if actions.len() != n * ACTION_DIM {
+        let action_dim = layout.action_dim();
+        if actions.len() != n * action_dim {
             return Err(shape_err(
                 "actions",
                 actions.len(),
-                format!("{n} x {ACTION_DIM} values"),
+                format!("{n} x {action_dim} values"),
             ));
         }
         if timeouts.len() != n {
@@ -225,7 +232,27 @@ impl Dataset {
             episodes,
             origin,
             provenance: None,
+            lerobot: None,
+            has_reward: true,
         })
+    }
+
+    /// Attaches the LeRobot metadata of the folder the data was read from.
+    pub fn with_lerobot(mut self, meta: lerobot::LeRobotMeta) -> Self {
+        self.has_reward = meta.reward_feature.is_some();
+        self.lerobot = Some(std::sync::Arc::new(meta));
+        self
+    }
+
+    /// The LeRobot metadata, for data read from a LeRobot folder.
+    pub fn lerobot(&self) -> Option<&lerobot::LeRobotMeta> {
+        self.lerobot.as_deref()
+    }
+
+    /// Whether the rewards are the source's (false where the source has no reward and every
+    /// reward reads as 0: the filter then seeds from review labels).
+    pub fn has_reward(&self) -> bool {
+        self.has_reward
     }
 
     /// Attaches per-episode provenance (one entry per episode).
@@ -279,7 +306,7 @@ impl Dataset {
         &self.obs
     }
 
-    /// All actions, row-major (n x 9).
+    /// All actions, row-major (n x action_dim).
     pub fn actions(&self) -> &[f32] {
         &self.actions
     }
@@ -305,9 +332,15 @@ impl Dataset {
         &self.obs[row * d..(row + 1) * d]
     }
 
+    /// Action dimension (9 for TriFinger).
+    pub fn action_dim(&self) -> usize {
+        self.layout.action_dim()
+    }
+
     /// One action row.
     pub fn action_row(&self, row: usize) -> &[f32] {
-        &self.actions[row * ACTION_DIM..(row + 1) * ACTION_DIM]
+        let a = self.action_dim();
+        &self.actions[row * a..(row + 1) * a]
     }
 
     /// The `episode_ends` array of the v1 format.

@@ -3,7 +3,7 @@
 //! A writer asks a [`RowSource`] to fill one chunk at a time, so a derived dataset (a subset of
 //! episodes, a tiling to full scale, an augmentation) is written without being materialised.
 
-use super::{ACTION_DIM, Dataset, Layout};
+use super::{Dataset, Layout};
 
 /// A dataset that can fill any run of rows of its arrays on demand.
 pub trait RowSource: Sync {
@@ -45,7 +45,8 @@ impl RowSource for Dataset {
         out.copy_from_slice(&self.observations()[start * d..start * d + out.len()]);
     }
     fn fill_actions(&self, start: usize, out: &mut [f32]) {
-        out.copy_from_slice(&self.actions()[start * ACTION_DIM..start * ACTION_DIM + out.len()]);
+        let a = self.action_dim();
+        out.copy_from_slice(&self.actions()[start * a..start * a + out.len()]);
     }
     fn fill_rewards(&self, start: usize, out: &mut [f32]) {
         out.copy_from_slice(&self.rewards()[start..start + out.len()]);
@@ -151,9 +152,9 @@ impl RowSource for Tiled<'_> {
     }
     fn fill_actions(&self, start: usize, out: &mut [f32]) {
         let a = self.src.actions();
-        self.for_runs(start, out.len() / ACTION_DIM, |dst, src, n| {
-            out[dst * ACTION_DIM..(dst + n) * ACTION_DIM]
-                .copy_from_slice(&a[src * ACTION_DIM..(src + n) * ACTION_DIM]);
+        let w = self.src.action_dim();
+        self.for_runs(start, out.len() / w, |dst, src, n| {
+            out[dst * w..(dst + n) * w].copy_from_slice(&a[src * w..(src + n) * w]);
         });
     }
     fn fill_rewards(&self, start: usize, out: &mut [f32]) {

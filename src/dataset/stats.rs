@@ -31,9 +31,13 @@ pub struct EpisodeStats {
 
 /// Cube-to-goal position distance of one observation row (m).
 ///
-/// Lift goals are keypoints; their mean is the goal position.
+/// Lift goals are keypoints; their mean is the goal position. NaN for data without a cube and a
+/// goal (a generic layout).
 pub fn goal_distance_m(ds: &Dataset, row: &[f32]) -> f32 {
     let layout = ds.layout();
+    if !layout.is_trifinger() {
+        return f32::NAN;
+    }
     let position = &row[layout.range(FieldName::ObjectPosition)];
     let goal = &row[layout.range(FieldName::DesiredGoal)];
     match layout.task {
@@ -47,13 +51,16 @@ pub fn goal_distance_m(ds: &Dataset, row: &[f32]) -> f32 {
             }
             distance(position, &centre)
         }
+        Task::Generic => f32::NAN,
     }
 }
 
 /// Whether one observation row is a momentary success.
 pub fn is_success(ds: &Dataset, row: &[f32]) -> bool {
     let layout = ds.layout();
-    if goal_distance_m(ds, row) >= SUCCESS_DISTANCE_M {
+    // NaN (no goal) is no success either.
+    let distance = goal_distance_m(ds, row);
+    if distance.is_nan() || distance >= SUCCESS_DISTANCE_M {
         return false;
     }
     match layout.task {
@@ -63,6 +70,7 @@ pub fn is_success(ds: &Dataset, row: &[f32]) -> bool {
             let desired = &row[layout.range(FieldName::DesiredGoal)];
             orientation_error_rad(achieved, desired) < SUCCESS_ORIENTATION_RAD
         }
+        Task::Generic => false,
     }
 }
 

@@ -247,7 +247,7 @@ pub fn write_mcap(
                     };
                     let gold = colour(1.0, 0.8, 0.2, 0.5);
                     match layout.task {
-                        Task::Push => entity.spheres.push(SpherePrimitive {
+                        Task::Push | Task::Generic => entity.spheres.push(SpherePrimitive {
                             pose: Some(Pose {
                                 position: Some(v3(g)),
                                 orientation: Some(IDENTITY),

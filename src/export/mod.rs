@@ -1,6 +1,6 @@
 //! Export: the selected episodes of a dataset, optionally with their -120 and -240 degree
 //! copies, written for BC training in the official v1 format, as a D4RL-style `.npz`, or as an
-//! MCAP recording for Foxglove that Sift reads back.
+//! MCAP recording for Foxglove that Sift reads back, or as a LeRobot v3.0 dataset folder.
 //!
 //! Every export streams from the loaded dataset (the subset and its rotations are computed one
 //! chunk at a time, never materialised), reports progress after each chunk, stops when the
@@ -14,6 +14,7 @@ use crate::dataset::{Dataset, RowSource, Tiled};
 use crate::error::{Result, SiftError};
 use crate::formats::{self, Overwrite, ProgressFn, WriteOptions};
 
+pub mod lerobot;
 pub mod mcap;
 pub mod npz;
 #[cfg(feature = "rerun")]
@@ -34,6 +35,10 @@ pub enum ExportFormat {
     /// One MCAP file: Foxglove transforms and scene plus every transition in full
     /// ([`mcap`]); Sift reads it back as a dataset.
     Mcap,
+    /// A LeRobot v3.0 dataset folder ([`lerobot`]): the official `LeRobotDataset` loads it,
+    /// and a LeRobot source keeps every column and video.
+    #[serde(rename = "lerobot")]
+    LeRobot,
 }
 
 impl ExportFormat {
@@ -43,12 +48,16 @@ impl ExportFormat {
             ExportFormat::V1 => "zarr",
             ExportFormat::Npz => "npz",
             ExportFormat::Mcap => "mcap",
+            ExportFormat::LeRobot => "lerobot",
         }
     }
 
-    /// The usual file extension.
+    /// The usual file extension (none for a LeRobot folder).
     pub fn extension(self) -> &'static str {
-        self.name()
+        match self {
+            ExportFormat::LeRobot => "",
+            other => other.name(),
+        }
     }
 
     /// The format a target's extension implies (`.npz`, `.mcap`; anything else: v1).
@@ -105,6 +114,22 @@ pub fn export(
             what: "no episodes selected".into(),
         });
     }
+    if !ds.layout().is_trifinger() {
+        if request.augment {
+            return Err(SiftError::InvalidArgument(
+                "the rotated copies come from the TriFinger arena's 120-degree symmetry; this \
+                 data has a generic layout"
+                    .into(),
+            ));
+        }
+        if matches!(request.format, ExportFormat::V1 | ExportFormat::Mcap) {
+            return Err(SiftError::InvalidArgument(format!(
+                "the {} format holds TriFinger data; write data of other robots with --format \
+                 lerobot or npz",
+                request.format.name()
+            )));
+        }
+    }
     if request.labels.is_some() {
         // The labels go beside the target: refuse before the target is written, not after.
         formats::refuse_existing(&formats::labels_sidecar(target), request.overwrite)?;
@@ -127,6 +152,15 @@ pub fn export(
         )?,
         ExportFormat::Npz => write_npz(source, target, request.overwrite, progress)?,
         ExportFormat::Mcap => mcap::write_mcap(source, target, request.overwrite, progress)?,
+        ExportFormat::LeRobot => lerobot::write_lerobot(
+            ds,
+            source,
+            &request.episodes,
+            request.augment,
+            target,
+            request.overwrite,
+            progress,
+        )?,
     }
     if let Some(labels) = &request.labels {
         // Output episode order: the selection, repeated once per copy.

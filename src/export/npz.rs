@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::dataset::{ACTION_DIM, RowSource};
+use crate::dataset::RowSource;
 use crate::error::{Result, SiftError};
 use crate::formats::{Overwrite, ProgressFn, atomic};
 
@@ -70,7 +70,9 @@ pub fn write_npz(
         // f32 arrays: observations, actions, rewards.
         let float_arrays: [(&str, usize, &FillFn<'_>); 3] = [
             ("observations", d, &|s, b| source.fill_obs(s, b)),
-            ("actions", ACTION_DIM, &|s, b| source.fill_actions(s, b)),
+            ("actions", source.layout().action_dim(), &|s, b| {
+                source.fill_actions(s, b)
+            }),
             ("rewards", 1, &|s, b| source.fill_rewards(s, b)),
         ];
         let mut floats: Vec<f32> = Vec::new();

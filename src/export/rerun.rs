@@ -85,6 +85,11 @@ pub fn log_episodes(
     step_probabilities: Option<&[f32]>,
     sink: &RerunSink,
 ) -> Result<()> {
+    if !ds.layout().is_trifinger() {
+        return Err(SiftError::InvalidArgument(
+            "the Rerun view is the TriFinger arena: data of other robots has no 3D scene".into(),
+        ));
+    }
     if let Some(&bad) = request.episodes.iter().find(|&&e| e >= ds.n_episodes()) {
         return Err(SiftError::InvalidArgument(format!(
             "episode {bad} is past the dataset's {} episodes",
@@ -229,7 +234,7 @@ fn log_into(
                     let g = &row[goal.clone()];
                     let gold = rerun::Color::from_unmultiplied_rgba(255, 200, 60, 200);
                     match layout.task {
-                        Task::Push => rec.log(
+                        Task::Push | Task::Generic => rec.log(
                             format!("{path}/goal"),
                             &rerun::Points3D::new([p3(g)])
                                 .with_colors([gold])

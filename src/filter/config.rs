@@ -45,7 +45,7 @@ impl SeedRule {
         SeedRule::RewardRule {
             last_steps: 150,
             last_min: match task {
-                Task::Push => 0.98,
+                Task::Push | Task::Generic => 0.98,
                 Task::Lift => 0.96,
             },
             first_steps: 5,
@@ -373,7 +373,7 @@ impl FilterConfig {
             min_steps_per_turn: 200,
             threshold: Threshold::Fixed {
                 theta: match task {
-                    Task::Push => 0.96,
+                    Task::Push | Task::Generic => 0.96,
                     Task::Lift => 0.95,
                 },
             },

@@ -14,7 +14,6 @@ use super::fusion::{
     weighted_fused_quantiles,
 };
 use crate::dataset::Dataset;
-use crate::dataset::layout::{ACTION_DIM, MAX_TORQUE_NM};
 use crate::dataset::stats::episode_stats;
 use crate::error::{Result, SiftError};
 use crate::nn::{Adam, AdamConfig, ConcatNet, MlpSpec, Mode, loss};
@@ -348,22 +347,30 @@ fn with_review(mut positives: Vec<usize>, review: &ReviewLabels) -> Vec<usize> {
 
 /// A uniform random action at least `min_distance` from `true_action` (a few tries, then the
 /// farthest found).
+///
+/// The action space is the layout's: the torque limits for TriFinger, the columns' observed
+/// ranges for other robots; `candidate` is scratch of the action's length.
 fn far_random_action(
     rng: &mut ChaCha8Rng,
     true_action: &[f32],
+    (low, high): (&[f32], &[f32]),
     min_distance: f32,
+    candidate: &mut [f32],
     out: &mut [f32],
 ) {
     let mut best = 0.0f32;
-    let mut candidate = [0.0f32; ACTION_DIM];
     for _ in 0..16 {
-        for c in candidate.iter_mut() {
-            *c = rng.random_range(-MAX_TORQUE_NM..MAX_TORQUE_NM);
+        for ((c, lo), hi) in candidate.iter_mut().zip(low).zip(high) {
+            *c = if lo < hi {
+                rng.random_range(*lo..*hi)
+            } else {
+                *lo
+            };
         }
-        let d = crate::trifinger::reward::distance(&candidate, true_action);
+        let d = crate::trifinger::reward::distance(candidate, true_action);
         if d > best {
             best = d;
-            out.copy_from_slice(&candidate);
+            out.copy_from_slice(candidate);
         }
         if d >= min_distance {
             return;
@@ -397,14 +404,14 @@ fn far_other_action(
 }
 
 /// Builds the classifier for this dataset and config.
-fn classifier(obs_dim: usize, config: &FilterConfig, seed: u64) -> ConcatNet {
+fn classifier(obs_dim: usize, action_dim: usize, config: &FilterConfig, seed: u64) -> ConcatNet {
     let (hidden, encoding) = match config.encoder.split_last() {
         Some((last, hidden)) => (hidden.to_vec(), *last),
-        None => (Vec::new(), 2 * ACTION_DIM),
+        None => (Vec::new(), 2 * action_dim),
     };
     let encoder = MlpSpec::mlp(obs_dim, &hidden, encoding, None);
-    let predictor = MlpSpec::mlp(encoding + ACTION_DIM, &config.predictor, 2, None);
-    let mut net = ConcatNet::new(&encoder, ACTION_DIM, &predictor, seed);
+    let predictor = MlpSpec::mlp(encoding + action_dim, &config.predictor, 2, None);
+    let mut net = ConcatNet::new(&encoder, action_dim, &predictor, seed);
     net.set_precision(config.precision);
     net
 }
@@ -420,6 +427,7 @@ fn score_transitions(net: &ConcatNet, ds: &Dataset) -> Vec<f32> {
     const MAX_STREAMS: usize = 4;
     let n = ds.n_transitions();
     let d = ds.obs_dim();
+    let w = ds.action_dim();
     let mut p = vec![0.0f32; n];
     let streams = rayon::current_num_threads().clamp(1, MAX_STREAMS);
     let mut dealt: Vec<Vec<(usize, &mut [f32])>> = (0..streams).map(|_| Vec::new()).collect();
@@ -434,7 +442,7 @@ fn score_transitions(net: &ConcatNet, ds: &Dataset) -> Vec<f32> {
                     let rows = out.len();
                     let logits = net.forward(
                         &ds.observations()[start * d..(start + rows) * d],
-                        &ds.actions()[start * ACTION_DIM..(start + rows) * ACTION_DIM],
+                        &ds.actions()[start * w..(start + rows) * w],
                         rows,
                         Mode::Eval,
                     );
@@ -610,7 +618,8 @@ fn train_member(
     let half = (config.batch / 2).max(1);
     let batch = 2 * half;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut net = classifier(d, config, seed);
+    let w = ds.action_dim();
+    let mut net = classifier(d, w, config, seed);
     let mut adam = Adam::new(AdamConfig::new(config.lr, config.weight_decay), &mut net);
     let mut labels = vec![0u8; batch];
     labels[..half].fill(1);
@@ -631,12 +640,22 @@ fn train_member(
     let x_rows = if paired { half } else { batch };
     let mut order = pos_rows.to_vec();
     // A negative's action, far from the true action of row `pos`: another episode's or random.
-    let far_action = |rng: &mut ChaCha8Rng, other: bool, pos: usize, out: &mut [f32]| {
+    let (action_low, action_high) = ds.layout().action_bounds();
+    let mut scratch = vec![0.0f32; w];
+    let mut far_action = |rng: &mut ChaCha8Rng, other: bool, pos: usize, out: &mut [f32]| {
         let min_distance = config.min_action_distance;
         if other {
             far_other_action(rng, ds, other_rows, pos, min_distance, out);
         } else {
-            far_random_action(rng, ds.action_row(pos), min_distance, out);
+            let space = (action_low.as_slice(), action_high.as_slice());
+            far_random_action(
+                rng,
+                ds.action_row(pos),
+                space,
+                min_distance,
+                &mut scratch,
+                out,
+            );
         }
     };
     // Fills the batch of step `s` (shuffling the positives first at a pass's start). Called for
@@ -649,7 +668,7 @@ fn train_member(
         for i in 0..half {
             let r = order[(step * half + i) % order.len()] as usize;
             x[i * d..(i + 1) * d].copy_from_slice(ds.obs_row(r));
-            a[i * ACTION_DIM..(i + 1) * ACTION_DIM].copy_from_slice(ds.action_row(r));
+            a[i * w..(i + 1) * w].copy_from_slice(ds.action_row(r));
         }
         for i in half..batch {
             let mut kind = mix.kind_at(rng.random_range(0.0..total_weight));
@@ -659,7 +678,7 @@ fn train_member(
                 kind = NegativeKind::PositiveStateRandomAction;
             }
             let other_action = kind == NegativeKind::PositiveStateOtherAction;
-            let ar = &mut a[i * ACTION_DIM..(i + 1) * ACTION_DIM];
+            let ar = &mut a[i * w..(i + 1) * w];
             if paired {
                 let pos = order[(step * half + i - half) % order.len()] as usize;
                 far_action(&mut rng, other_action, pos, ar);
@@ -687,7 +706,7 @@ fn train_member(
     };
     // Two batch buffers: the next batch is assembled (serial work) while the current step trains
     // on the pool, so the second core does not idle through the assembly.
-    let (mut x, mut a) = (vec![0.0f32; x_rows * d], vec![0.0f32; batch * ACTION_DIM]);
+    let (mut x, mut a) = (vec![0.0f32; x_rows * d], vec![0.0f32; batch * w]);
     let (mut next_x, mut next_a) = (x.clone(), a.clone());
     assemble(0, &mut x, &mut a);
     let mut last_loss = 0.0;
@@ -1401,6 +1420,7 @@ fn diagnostics(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dataset::layout::ACTION_DIM;
     use crate::dataset::{Episode, Layout, LayoutKind, Origin, Task};
     use crate::filter::{NegativeMix, SeedRule};
 

@@ -3,6 +3,7 @@
 //! - v1 (trifinger_rl_datasets): Zarr v2 inside LMDB — [`lmdb`] + [`zarr`];
 //! - Zarr v2 directory stores — [`zarr`] over zarrs' filesystem store;
 //! - RRC22 (rrc_2022_datasets): one HDF5 file — [`hdf5`];
+//! - LeRobot v3.0 folders (parquet data, JSON and parquet metadata) — [`lerobot`];
 //! - labels sidecars (`<name>.labels.csv`) and review files (`<name>.review.csv`).
 //!
 //! Every writer goes through [`atomic`]: it writes beside the target under a temporary name and
@@ -10,6 +11,7 @@
 
 pub mod atomic;
 pub mod hdf5;
+pub mod lerobot;
 pub mod lmdb;
 pub mod mcap;
 pub mod mcap_schema;
@@ -49,6 +51,8 @@ pub enum Format {
     Hdf5,
     /// An MCAP file written by Sift (`/sift/transitions`).
     Mcap,
+    /// A LeRobot v3.0 dataset folder (`meta/info.json`, `data/*/*.parquet`).
+    LeRobot,
 }
 
 impl Format {
@@ -59,6 +63,7 @@ impl Format {
             Format::ZarrDir => "zarr-dir",
             Format::Hdf5 => "hdf5",
             Format::Mcap => "mcap",
+            Format::LeRobot => lerobot::FORMAT_NAME,
         }
     }
 }
@@ -74,6 +79,9 @@ pub struct ReadOptions {
     pub layout: Option<LayoutKind>,
     /// Accept NaN and infinity in observations instead of refusing the file.
     pub allow_non_finite: bool,
+    /// The features that make up a LeRobot dataset's observation, in this order (default:
+    /// `observation.state`, then every other 1-D float `observation.*` by name).
+    pub obs_features: Option<Vec<String>>,
 }
 
 impl Default for ReadOptions {
@@ -83,6 +91,7 @@ impl Default for ReadOptions {
             episodes: None,
             layout: None,
             allow_non_finite: false,
+            obs_features: None,
         }
     }
 }
@@ -265,6 +274,9 @@ const HDF5_SIGNATURE: [u8; 8] = [0x89, b'H', b'D', b'F', b'\r', b'\n', 0x1a, b'\
 pub fn detect(path: &Path) -> Result<Format> {
     let meta = std::fs::metadata(path).map_err(|e| SiftError::io(path, "opening", e))?;
     if meta.is_dir() {
+        if lerobot::is_lerobot(path) {
+            return Ok(Format::LeRobot);
+        }
         if path.join(lmdb::DATA_FILE).is_file() {
             return Ok(Format::ZarrLmdb);
         }
@@ -273,7 +285,9 @@ pub fn detect(path: &Path) -> Result<Format> {
         }
         return Err(SiftError::UnknownFormat {
             path: path.to_path_buf(),
-            reason: "a directory with neither data.mdb (LMDB) nor .zgroup (Zarr)".into(),
+            reason: "a directory with neither data.mdb (LMDB), .zgroup (Zarr) nor meta/info.json \
+                     (LeRobot)"
+                .into(),
         });
     }
     let mut head = [0u8; 8];
@@ -321,6 +335,21 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<Dataset> {
         }
         Format::Hdf5 => read_with(path, format, &hdf5::Hdf5Reader::open(path)?, options),
         Format::Mcap => read_with(path, format, &mcap::McapReader::open(path)?, options),
+        Format::LeRobot => {
+            if options.layout.is_some_and(|l| l != LayoutKind::LeRobot) {
+                return Err(SiftError::Layout {
+                    path: path.to_path_buf(),
+                    message: "a LeRobot dataset's layout follows its features; --layout applies \
+                              to TriFinger v1 and RRC22 files"
+                        .into(),
+                });
+            }
+            let mut ds = lerobot::read(path, options)?;
+            if options.clip && ds.layout().is_trifinger() {
+                ds.clip_to_bounds();
+            }
+            Ok(ds)
+        }
     }
 }
 

@@ -113,6 +113,13 @@ impl Augmented<'_, Dataset> {
 
 /// Raw + the two rotated copies of `ds`, in memory.
 pub fn augment(ds: &Dataset) -> Result<Dataset> {
+    if !ds.layout().is_trifinger() {
+        return Err(crate::error::SiftError::InvalidArgument(
+            "the rotated copies come from the TriFinger arena's 120-degree symmetry; this data \
+             has a generic layout"
+                .into(),
+        ));
+    }
     Augmented::new(ds).to_dataset()
 }
 

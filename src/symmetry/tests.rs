@@ -72,7 +72,7 @@ fn observation(layout: &Layout, s: &Scene) -> Vec<f32> {
     set(FieldName::ObjectOrientation, &s.quaternion);
     set(FieldName::ObjectKeypoints, &keypoints);
     match layout.task {
-        Task::Push => {
+        Task::Push | Task::Generic => {
             set(FieldName::AchievedGoal, &s.position);
             set(FieldName::DesiredGoal, &s.goal_position);
         }

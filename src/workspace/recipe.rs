@@ -67,7 +67,8 @@ impl Recipe {
                 config.max_growth = Some(2.0);
                 config.final_fusion = true;
                 config.classifier_weight = match task {
-                    Task::Push => EQUAL_WEIGHT,
+                    // Data of another robot: nothing measured says which view is better.
+                    Task::Push | Task::Generic => EQUAL_WEIGHT,
                     Task::Lift => LIFT_CLASSIFIER_WEIGHT,
                 };
             }

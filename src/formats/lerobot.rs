@@ -1,0 +1,1244 @@
+//! LeRobot v3.0 datasets: a folder with `meta/info.json`, `meta/episodes/`, `meta/tasks.parquet`,
+//! `meta/stats.json`, `data/chunk-*/file-*.parquet` and optional `videos/`.
+//!
+//! The 1-D float features become the observation (by default `observation.state` first, then
+//! every other 1-D float `observation.*` by name; [`ReadOptions::obs_features`] chooses), `action`
+//! the action and `next.reward` the reward when the data has one. The index columns
+//! (`episode_index`, `frame_index`, `timestamp`, `task_index`, `next.done`), the task strings and
+//! each episode's video segments travel in [`LeRobotMeta`]; videos are referenced, never decoded.
+//!
+//! Data written by Sift from TriFinger data (`robot_type` `trifinger…`, one 97- or 139-wide
+//! `observation.state`, a 9-wide action) reads back with its TriFinger layout, so symmetry and
+//! the 3D arena work on it; every other dataset gets a generic layout of named features.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float32Type, Float64Type, Int32Type, Int64Type};
+use arrow_array::{Array, ArrayRef, RecordBatch};
+use arrow_schema::DataType;
+use parquet::arrow::ProjectionMask;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+use super::ReadOptions;
+use crate::dataset::layout::{ACTION_DIM, LayoutKind};
+use crate::dataset::lerobot::{LeRobotEpisode, LeRobotMeta, VideoSegment};
+use crate::dataset::{Dataset, Episode, Layout, Origin};
+use crate::error::{Result, SiftError};
+
+/// The file whose presence makes a folder a LeRobot dataset.
+pub const INFO_FILE: &str = "meta/info.json";
+/// The format name in summaries.
+pub const FORMAT_NAME: &str = "lerobot-v3";
+/// The columns every LeRobot dataset has (LeRobot's `DEFAULT_FEATURES`).
+const INDEX_COLUMNS: [&str; 5] = [
+    "timestamp",
+    "frame_index",
+    "episode_index",
+    "index",
+    "task_index",
+];
+/// Rows per decoded batch: large enough to amortise the decoder, small enough to stay in cache.
+const BATCH_ROWS: usize = 8192;
+
+/// Whether `path` is a LeRobot dataset folder.
+pub fn is_lerobot(path: &Path) -> bool {
+    path.join(INFO_FILE).is_file()
+}
+
+fn err(path: &Path, field: impl Into<String>, message: impl Into<String>) -> SiftError {
+    SiftError::LeRobot {
+        path: path.to_path_buf(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// One feature of `meta/info.json`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FeatureInfo {
+    /// `dtype`: `float32`, `int64`, `bool`, `video`, `image`, `string`…
+    pub dtype: String,
+    /// `shape`.
+    pub shape: Vec<usize>,
+    /// `names`: one per component of a 1-D feature, when given as a list of strings.
+    pub names: Vec<String>,
+}
+
+impl FeatureInfo {
+    /// Whether this is a 1-D float feature (what the observation and the action are made of).
+    pub fn is_float_vector(&self) -> bool {
+        matches!(self.dtype.as_str(), "float32" | "float64") && self.shape.len() == 1
+    }
+
+    /// Number of values per frame of a 1-D feature.
+    pub fn width(&self) -> usize {
+        self.shape.iter().product()
+    }
+}
+
+/// `meta/info.json`, the parts Sift reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Info {
+    /// The whole document, kept for the writer.
+    pub raw: serde_json::Value,
+    /// `codebase_version` (`v3.0`).
+    pub codebase_version: String,
+    /// `fps`.
+    pub fps: f64,
+    /// `total_episodes`.
+    pub total_episodes: usize,
+    /// `total_frames`.
+    pub total_frames: usize,
+    /// `features`, by name.
+    pub features: BTreeMap<String, FeatureInfo>,
+}
+
+/// Reads and checks `meta/info.json`.
+pub fn read_info(root: &Path) -> Result<Info> {
+    let path = root.join(INFO_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|e| SiftError::io(&path, "reading", e))?;
+    let raw: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| err(&path, "info.json", format!("not valid JSON: {e}")))?;
+    let get = |key: &str| {
+        raw.get(key)
+            .ok_or_else(|| err(&path, key, "missing from info.json"))
+    };
+    let codebase_version = get("codebase_version")?
+        .as_str()
+        .ok_or_else(|| err(&path, "codebase_version", "not a string"))?
+        .to_string();
+    if !codebase_version.starts_with("v3.") {
+        return Err(err(
+            &path,
+            "codebase_version",
+            format!(
+                "{codebase_version}: Sift reads LeRobot v3.x (convert older datasets with \
+                 lerobot's convert_dataset_v21_to_v30)"
+            ),
+        ));
+    }
+    let fps = get("fps")?
+        .as_f64()
+        .filter(|f| f.is_finite() && *f > 0.0)
+        .ok_or_else(|| err(&path, "fps", "not a positive number"))?;
+    let count = |key: &str| -> Result<usize> {
+        get(key)?
+            .as_u64()
+            .map(|n| n as usize)
+            .ok_or_else(|| err(&path, key, "not a non-negative integer"))
+    };
+    let total_episodes = count("total_episodes")?;
+    let total_frames = count("total_frames")?;
+    let mut features = BTreeMap::new();
+    let listed = get("features")?
+        .as_object()
+        .ok_or_else(|| err(&path, "features", "not an object"))?;
+    for (name, f) in listed {
+        let field = format!("features.{name}");
+        let dtype = f
+            .get("dtype")
+            .and_then(|d| d.as_str())
+            .ok_or_else(|| err(&path, format!("{field}.dtype"), "missing or not a string"))?
+            .to_string();
+        let shape = f
+            .get("shape")
+            .and_then(|s| s.as_array())
+            .ok_or_else(|| err(&path, format!("{field}.shape"), "missing or not a list"))?
+            .iter()
+            .map(|d| d.as_u64().map(|d| d as usize))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| err(&path, format!("{field}.shape"), "not a list of sizes"))?;
+        let names = f
+            .get("names")
+            .and_then(|n| n.as_array())
+            .map(|n| {
+                n.iter()
+                    .filter_map(|s| s.as_str().map(str::to_string))
+                    .collect()
+            })
+            .unwrap_or_default();
+        features.insert(
+            name.clone(),
+            FeatureInfo {
+                dtype,
+                shape,
+                names,
+            },
+        );
+    }
+    Ok(Info {
+        raw,
+        codebase_version,
+        fps,
+        total_episodes,
+        total_frames,
+        features,
+    })
+}
+
+/// The observation features to load: `wanted` as given (each a 1-D float feature), or
+/// `observation.state` first and then every other 1-D float `observation.*` by name.
+pub fn observation_features(
+    path: &Path,
+    info: &Info,
+    wanted: Option<&[String]>,
+) -> Result<Vec<String>> {
+    let info_path = path.join(INFO_FILE);
+    if let Some(wanted) = wanted {
+        if wanted.is_empty() {
+            return Err(err(&info_path, "obs-features", "no feature named"));
+        }
+        for name in wanted {
+            let f = info.features.get(name).ok_or_else(|| {
+                let known: Vec<&str> = info.features.keys().map(String::as_str).collect();
+                err(
+                    &info_path,
+                    format!("features.{name}"),
+                    format!("no such feature (the dataset has {})", known.join(", ")),
+                )
+            })?;
+            if INDEX_COLUMNS.contains(&name.as_str()) {
+                return Err(err(
+                    &info_path,
+                    format!("features.{name}"),
+                    "an index column of every LeRobot dataset, not an observation",
+                ));
+            }
+            if !f.is_float_vector() {
+                return Err(err(
+                    &info_path,
+                    format!("features.{name}"),
+                    format!(
+                        "dtype {} with shape {:?}: the observation is made of 1-D float features",
+                        f.dtype, f.shape
+                    ),
+                ));
+            }
+        }
+        return Ok(wanted.to_vec());
+    }
+    let mut names: Vec<String> = info
+        .features
+        .iter()
+        .filter(|(k, f)| k.starts_with("observation.") && f.is_float_vector())
+        .map(|(k, _)| k.clone())
+        .collect();
+    if let Some(state) = info.features.get("observation.state")
+        && !state.is_float_vector()
+    {
+        return Err(err(
+            &info_path,
+            "features.observation.state",
+            format!(
+                "dtype {} with shape {:?}: expected a 1-D float feature",
+                state.dtype, state.shape
+            ),
+        ));
+    }
+    names.sort_by_key(|k| (k != "observation.state", k.clone()));
+    if names.is_empty() {
+        return Err(err(
+            &info_path,
+            "features",
+            "no 1-D float observation.* feature to make the observation of",
+        ));
+    }
+    Ok(names)
+}
+
+/// The data files, `data/*/*.parquet` in name order (the order of the official loader).
+fn data_files(root: &Path) -> Result<Vec<PathBuf>> {
+    let data = root.join("data");
+    let mut files = Vec::new();
+    let chunks = std::fs::read_dir(&data).map_err(|e| SiftError::io(&data, "listing", e))?;
+    for chunk in chunks {
+        let chunk = chunk
+            .map_err(|e| SiftError::io(&data, "listing", e))?
+            .path();
+        if !chunk.is_dir() {
+            continue;
+        }
+        let inner = std::fs::read_dir(&chunk).map_err(|e| SiftError::io(&chunk, "listing", e))?;
+        for f in inner {
+            let f = f.map_err(|e| SiftError::io(&chunk, "listing", e))?.path();
+            if f.extension().is_some_and(|x| x == "parquet") {
+                files.push(f);
+            }
+        }
+    }
+    files.sort();
+    if files.is_empty() {
+        return Err(err(root, "data", "no data/chunk-*/file-*.parquet files"));
+    }
+    Ok(files)
+}
+
+/// Opens a parquet file for reading the named top-level columns (all of them must exist).
+fn open_parquet(
+    path: &Path,
+    columns: &[&str],
+) -> Result<parquet::arrow::arrow_reader::ParquetRecordBatchReader> {
+    let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
+    let schema = builder.schema().clone();
+    let mut roots = Vec::with_capacity(columns.len());
+    for name in columns {
+        let i = schema
+            .index_of(name)
+            .map_err(|_| err(path, *name, "no such column"))?;
+        roots.push(i);
+    }
+    let mask = ProjectionMask::roots(builder.parquet_schema(), roots);
+    builder
+        .with_projection(mask)
+        .with_batch_size(BATCH_ROWS)
+        .build()
+        .map_err(|e| err(path, "parquet", e.to_string()))
+}
+
+/// Appends the values of a 1-D float column (`width` per row) to `out`.
+fn append_floats(
+    path: &Path,
+    name: &str,
+    col: &ArrayRef,
+    width: usize,
+    out: &mut Vec<f32>,
+) -> Result<()> {
+    out.extend_from_slice(&float_values(path, name, col, width)?);
+    Ok(())
+}
+
+/// The values of a 1-D float column (`width` per row), row-major: borrowed from the decoded
+/// buffer for float32, converted for float64.
+fn float_values<'a>(
+    path: &Path,
+    name: &str,
+    col: &'a ArrayRef,
+    width: usize,
+) -> Result<std::borrow::Cow<'a, [f32]>> {
+    use std::borrow::Cow;
+    let bad = |message: String| err(path, name, message);
+    if col.null_count() > 0 {
+        return Err(bad(format!("{} null values", col.null_count())));
+    }
+    let n = col.len();
+    let (values, start): (&ArrayRef, usize) = match col.data_type() {
+        DataType::Float32 | DataType::Float64 if width == 1 => (col, 0),
+        DataType::FixedSizeList(_, size) => {
+            if *size as usize != width {
+                return Err(bad(format!(
+                    "{size} values per row, info.json says {width}"
+                )));
+            }
+            let list = col.as_fixed_size_list();
+            (list.values(), list.value_offset(0).max(0) as usize)
+        }
+        DataType::List(_) => {
+            let list = col.as_list::<i32>();
+            let offsets = list.value_offsets();
+            if let Some(row) = offsets
+                .windows(2)
+                .position(|w| (w[1] - w[0]) as usize != width)
+            {
+                return Err(bad(format!(
+                    "row {row} has {} values, info.json says {width}",
+                    offsets[row + 1] - offsets[row]
+                )));
+            }
+            (list.values(), offsets[0].max(0) as usize)
+        }
+        DataType::LargeList(_) => {
+            let list = col.as_list::<i64>();
+            let offsets = list.value_offsets();
+            if let Some(row) = offsets
+                .windows(2)
+                .position(|w| (w[1] - w[0]) as usize != width)
+            {
+                return Err(bad(format!(
+                    "row {row} has {} values, info.json says {width}",
+                    offsets[row + 1] - offsets[row]
+                )));
+            }
+            (list.values(), offsets[0].max(0) as usize)
+        }
+        other => {
+            return Err(bad(format!(
+                "column type {other}: expected float values ({width} per row)"
+            )));
+        }
+    };
+    if values.null_count() > 0 {
+        return Err(bad(format!("{} null values", values.null_count())));
+    }
+    let end = start + n * width;
+    if values.len() < end {
+        return Err(bad(format!(
+            "{} values for {n} rows of {width}",
+            values.len()
+        )));
+    }
+    match values.data_type() {
+        DataType::Float32 => Ok(Cow::Borrowed(
+            &values.as_primitive::<Float32Type>().values()[start..end],
+        )),
+        DataType::Float64 => Ok(Cow::Owned(
+            values.as_primitive::<Float64Type>().values()[start..end]
+                .iter()
+                .map(|&v| v as f32)
+                .collect(),
+        )),
+        other => Err(bad(format!(
+            "values of type {other}: the observation and action must be float32 or float64"
+        ))),
+    }
+}
+
+/// Appends an integer column (int64 or int32) to `out`.
+fn append_ints(path: &Path, name: &str, col: &ArrayRef, out: &mut Vec<i64>) -> Result<()> {
+    if col.null_count() > 0 {
+        return Err(err(path, name, format!("{} null values", col.null_count())));
+    }
+    match col.data_type() {
+        DataType::Int64 => out.extend_from_slice(col.as_primitive::<Int64Type>().values()),
+        DataType::Int32 => out.extend(
+            col.as_primitive::<Int32Type>()
+                .values()
+                .iter()
+                .map(|&v| v as i64),
+        ),
+        other => {
+            return Err(err(
+                path,
+                name,
+                format!("column type {other}: expected integers"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Appends a boolean column (or a fixed-size list of one boolean) to `out`.
+fn append_bools(path: &Path, name: &str, col: &ArrayRef, out: &mut Vec<bool>) -> Result<()> {
+    let col = match col.data_type() {
+        DataType::FixedSizeList(_, 1) => col.as_fixed_size_list().values().clone(),
+        _ => col.clone(),
+    };
+    match col.data_type() {
+        DataType::Boolean => {
+            let b = col.as_boolean();
+            out.extend((0..b.len()).map(|i| b.is_valid(i) && b.value(i)));
+            Ok(())
+        }
+        other => Err(err(
+            path,
+            name,
+            format!("column type {other}: expected booleans"),
+        )),
+    }
+}
+
+/// `batch`'s column `name` (the projection asked for it, so it is there).
+fn column<'a>(path: &Path, batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef> {
+    batch
+        .column_by_name(name)
+        .ok_or_else(|| err(path, name, "no such column"))
+}
+
+/// String values of a column of strings or lists of strings, per row.
+fn strings(path: &Path, name: &str, col: &ArrayRef) -> Result<Vec<Vec<String>>> {
+    let one = |a: &ArrayRef, i: usize| -> Option<String> {
+        match a.data_type() {
+            DataType::Utf8 => Some(a.as_string::<i32>().value(i).to_string()),
+            DataType::LargeUtf8 => Some(a.as_string::<i64>().value(i).to_string()),
+            DataType::Utf8View => Some(a.as_string_view().value(i).to_string()),
+            _ => None,
+        }
+    };
+    let mut rows = Vec::with_capacity(col.len());
+    match col.data_type() {
+        DataType::List(_) | DataType::LargeList(_) => {
+            for i in 0..col.len() {
+                let value = if let DataType::List(_) = col.data_type() {
+                    col.as_list::<i32>().value(i)
+                } else {
+                    col.as_list::<i64>().value(i)
+                };
+                let row = (0..value.len())
+                    .map(|j| one(&value, j))
+                    .collect::<Option<Vec<_>>>()
+                    .ok_or_else(|| err(path, name, "expected lists of strings"))?;
+                rows.push(row);
+            }
+        }
+        _ => {
+            for i in 0..col.len() {
+                let s = one(col, i).ok_or_else(|| {
+                    err(
+                        path,
+                        name,
+                        format!("column type {}: expected strings", col.data_type()),
+                    )
+                })?;
+                rows.push(vec![s]);
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// The task strings by `task_index`, from `meta/tasks.parquet` (pandas writes the strings as the
+/// index column beside `task_index`).
+fn read_tasks(root: &Path) -> Result<Vec<String>> {
+    let path = root.join("meta/tasks.parquet");
+    if !path.is_file() {
+        return Ok(Vec::new());
+    }
+    let file = File::open(&path).map_err(|e| SiftError::io(&path, "opening", e))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .and_then(|b| b.build())
+        .map_err(|e| {
+            err(
+                &path,
+                "parquet",
+                format!("not a readable parquet file: {e}"),
+            )
+        })?;
+    let mut by_index: BTreeMap<i64, String> = BTreeMap::new();
+    for batch in reader {
+        let batch = batch.map_err(|e| err(&path, "parquet", e.to_string()))?;
+        let mut index = Vec::new();
+        append_ints(
+            &path,
+            "task_index",
+            column(&path, &batch, "task_index")?,
+            &mut index,
+        )?;
+        let schema = batch.schema();
+        let text = schema
+            .fields()
+            .iter()
+            .position(|f| {
+                matches!(
+                    f.data_type(),
+                    DataType::Utf8 | DataType::LargeUtf8 | DataType::Utf8View
+                )
+            })
+            .ok_or_else(|| err(&path, "task", "no column of task strings"))?;
+        let names = strings(&path, "task", batch.column(text))?;
+        for (i, name) in index.into_iter().zip(names) {
+            by_index.insert(i, name.into_iter().next().unwrap_or_default());
+        }
+    }
+    let mut tasks = Vec::with_capacity(by_index.len());
+    for (expected, (i, name)) in by_index.into_iter().enumerate() {
+        if i != expected as i64 {
+            return Err(err(
+                &path,
+                "task_index",
+                format!("task indices are not 0..n: {i} where {expected} was next"),
+            ));
+        }
+        tasks.push(name);
+    }
+    Ok(tasks)
+}
+
+/// One row of `meta/episodes/`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeRow {
+    /// `episode_index`.
+    pub episode_index: i64,
+    /// `length` (frames).
+    pub length: usize,
+    /// `tasks`.
+    pub tasks: Vec<String>,
+    /// Video segments (`videos/<key>/…` columns).
+    pub videos: Vec<VideoSegment>,
+}
+
+/// Reads `meta/episodes/*/*.parquet` (without the per-episode stats columns).
+pub fn read_episode_rows(root: &Path, video_keys: &[String]) -> Result<Vec<EpisodeRow>> {
+    let dir = root.join("meta/episodes");
+    let mut files = Vec::new();
+    let chunks = std::fs::read_dir(&dir).map_err(|e| SiftError::io(&dir, "listing", e))?;
+    for chunk in chunks {
+        let chunk = chunk.map_err(|e| SiftError::io(&dir, "listing", e))?.path();
+        if let Ok(inner) = std::fs::read_dir(&chunk) {
+            for f in inner.flatten() {
+                if f.path().extension().is_some_and(|x| x == "parquet") {
+                    files.push(f.path());
+                }
+            }
+        }
+    }
+    files.sort();
+    if files.is_empty() {
+        return Err(err(&dir, "meta/episodes", "no episodes metadata files"));
+    }
+    let mut rows = Vec::new();
+    for path in &files {
+        let mut columns = vec!["episode_index".to_string(), "length".to_string()];
+        let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
+        let has_tasks = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?
+            .schema()
+            .index_of("tasks")
+            .is_ok();
+        if has_tasks {
+            columns.push("tasks".into());
+        }
+        for key in video_keys {
+            for part in [
+                "chunk_index",
+                "file_index",
+                "from_timestamp",
+                "to_timestamp",
+            ] {
+                columns.push(format!("videos/{key}/{part}"));
+            }
+        }
+        let names: Vec<&str> = columns.iter().map(String::as_str).collect();
+        for batch in open_parquet(path, &names)? {
+            let batch = batch.map_err(|e| err(path, "parquet", e.to_string()))?;
+            let (mut index, mut length) = (Vec::new(), Vec::new());
+            append_ints(
+                path,
+                "episode_index",
+                column(path, &batch, "episode_index")?,
+                &mut index,
+            )?;
+            append_ints(path, "length", column(path, &batch, "length")?, &mut length)?;
+            let tasks = if has_tasks {
+                strings(path, "tasks", column(path, &batch, "tasks")?)?
+            } else {
+                vec![Vec::new(); batch.num_rows()]
+            };
+            let mut videos: Vec<Vec<VideoSegment>> = vec![Vec::new(); batch.num_rows()];
+            for key in video_keys {
+                let (mut chunk, mut file) = (Vec::new(), Vec::new());
+                let (mut from, mut to) = (Vec::new(), Vec::new());
+                let c = |part: &str| format!("videos/{key}/{part}");
+                append_ints(
+                    path,
+                    &c("chunk_index"),
+                    column(path, &batch, &c("chunk_index"))?,
+                    &mut chunk,
+                )?;
+                append_ints(
+                    path,
+                    &c("file_index"),
+                    column(path, &batch, &c("file_index"))?,
+                    &mut file,
+                )?;
+                for (part, out) in [("from_timestamp", &mut from), ("to_timestamp", &mut to)] {
+                    let mut v = Vec::new();
+                    append_floats(path, &c(part), column(path, &batch, &c(part))?, 1, &mut v)?;
+                    // f32 holds a timestamp to 1 us over an hour; the file stores f64, read again
+                    // exactly where it is f64.
+                    let col = column(path, &batch, &c(part))?;
+                    if let DataType::Float64 = col.data_type() {
+                        out.extend_from_slice(col.as_primitive::<Float64Type>().values());
+                    } else {
+                        out.extend(v.iter().map(|&x| x as f64));
+                    }
+                }
+                for (i, segs) in videos.iter_mut().enumerate() {
+                    segs.push(VideoSegment {
+                        key: key.clone(),
+                        chunk_index: chunk[i],
+                        file_index: file[i],
+                        from_timestamp_s: from[i],
+                        to_timestamp_s: to[i],
+                    });
+                }
+            }
+            for (i, ((episode_index, length), (tasks, videos))) in index
+                .into_iter()
+                .zip(length)
+                .zip(tasks.into_iter().zip(videos))
+                .enumerate()
+            {
+                let length = usize::try_from(length).map_err(|_| {
+                    err(path, "length", format!("row {i}: negative length {length}"))
+                })?;
+                rows.push(EpisodeRow {
+                    episode_index,
+                    length,
+                    tasks,
+                    videos,
+                });
+            }
+        }
+    }
+    rows.sort_by_key(|r| r.episode_index);
+    Ok(rows)
+}
+
+/// Whether a LeRobot dataset is TriFinger data written by Sift (or shaped like it): then it
+/// reads with the TriFinger layout of its observation width.
+fn trifinger_layout(info: &Info, obs: &[String]) -> Option<Layout> {
+    let robot = info.raw.get("robot_type").and_then(|r| r.as_str())?;
+    if !robot.starts_with("trifinger") || obs != ["observation.state"] {
+        return None;
+    }
+    let state = info.features.get("observation.state")?;
+    let action = info.features.get("action")?;
+    if action.width() != ACTION_DIM {
+        return None;
+    }
+    let task = Layout::task_for_obs_dim(state.width())?;
+    Some(Layout::new(task, LayoutKind::V1))
+}
+
+/// The columns the data pass decodes.
+struct Columns<'a> {
+    names: &'a [&'a str],
+    obs: &'a [String],
+    widths: &'a [usize],
+    obs_dim: usize,
+    action_dim: usize,
+    reward: Option<&'a str>,
+    has_done: bool,
+    has_task_index: bool,
+}
+
+/// One data file's rows of every array.
+struct FileOut<'a> {
+    obs: &'a mut [f32],
+    actions: &'a mut [f32],
+    rewards: &'a mut [f32],
+    episode_index: &'a mut [i64],
+    frame_index: &'a mut [i64],
+    timestamps: &'a mut [f32],
+    task_index: &'a mut [i64],
+    done: &'a mut [bool],
+}
+
+/// Copies `src` into `dst[at..]`, failing when the file holds more rows than its footer said.
+fn put<T: Copy>(path: &Path, name: &str, dst: &mut [T], at: usize, src: &[T]) -> Result<()> {
+    let end = at + src.len();
+    if end > dst.len() {
+        return Err(err(
+            path,
+            name,
+            "more values than the file's footer announces",
+        ));
+    }
+    dst[at..end].copy_from_slice(src);
+    Ok(())
+}
+
+/// Decodes one data file into its slices of the arrays.
+fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> {
+    let (d, w) = (spec.obs_dim, spec.action_dim);
+    let mut row = 0usize;
+    let mut ints = Vec::new();
+    let mut bools = Vec::new();
+    for batch in open_parquet(path, spec.names)? {
+        let batch = batch.map_err(|e| {
+            err(
+                path,
+                "parquet",
+                format!("cannot decode (truncated or corrupt?): {e}"),
+            )
+        })?;
+        let rows = batch.num_rows();
+        if row + rows > out.rewards.len() {
+            return Err(err(
+                path,
+                "parquet",
+                "more rows than the file's footer announces",
+            ));
+        }
+        // The observation is the features side by side: each feature's values go to its
+        // columns of every row.
+        let mut offset = 0;
+        for (name, &fw) in spec.obs.iter().zip(spec.widths) {
+            let values = float_values(path, name, column(path, &batch, name)?, fw)?;
+            let block = &mut out.obs[row * d..(row + rows) * d];
+            if fw == d {
+                block.copy_from_slice(&values);
+            } else {
+                for (dst, src) in block.chunks_exact_mut(d).zip(values.chunks_exact(fw)) {
+                    dst[offset..offset + fw].copy_from_slice(src);
+                }
+            }
+            offset += fw;
+        }
+        let a = float_values(path, "action", column(path, &batch, "action")?, w)?;
+        put(path, "action", out.actions, row * w, &a)?;
+        if let Some(r) = spec.reward {
+            put(
+                path,
+                r,
+                out.rewards,
+                row,
+                &float_values(path, r, column(path, &batch, r)?, 1)?,
+            )?;
+        }
+        for (name, dst) in [
+            ("episode_index", &mut *out.episode_index),
+            ("frame_index", &mut *out.frame_index),
+        ] {
+            ints.clear();
+            append_ints(path, name, column(path, &batch, name)?, &mut ints)?;
+            put(path, name, dst, row, &ints)?;
+        }
+        let ts = float_values(path, "timestamp", column(path, &batch, "timestamp")?, 1)?;
+        put(path, "timestamp", out.timestamps, row, &ts)?;
+        if spec.has_done {
+            bools.clear();
+            append_bools(
+                path,
+                "next.done",
+                column(path, &batch, "next.done")?,
+                &mut bools,
+            )?;
+            put(path, "next.done", out.done, row, &bools)?;
+        }
+        if spec.has_task_index {
+            ints.clear();
+            append_ints(
+                path,
+                "task_index",
+                column(path, &batch, "task_index")?,
+                &mut ints,
+            )?;
+            put(path, "task_index", out.task_index, row, &ints)?;
+        }
+        row += rows;
+    }
+    if row != out.rewards.len() {
+        return Err(err(
+            path,
+            "parquet",
+            format!(
+                "{row} rows decoded, the footer announces {} (truncated?)",
+                out.rewards.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Reads a LeRobot v3.0 dataset folder.
+pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
+    let info = read_info(root)?;
+    let info_path = root.join(INFO_FILE);
+    let obs_names = observation_features(root, &info, options.obs_features.as_deref())?;
+    let action = info.features.get("action").ok_or_else(|| {
+        err(
+            &info_path,
+            "features.action",
+            "missing: Sift needs an action",
+        )
+    })?;
+    if !action.is_float_vector() {
+        return Err(err(
+            &info_path,
+            "features.action",
+            format!(
+                "dtype {} with shape {:?}: expected a 1-D float feature",
+                action.dtype, action.shape
+            ),
+        ));
+    }
+    let reward = info
+        .features
+        .get("next.reward")
+        .map(|r| {
+            if matches!(r.dtype.as_str(), "float32" | "float64") && r.width() == 1 {
+                Ok("next.reward".to_string())
+            } else {
+                Err(err(
+                    &info_path,
+                    "features.next.reward",
+                    format!(
+                        "dtype {} with shape {:?}: expected one float per frame",
+                        r.dtype, r.shape
+                    ),
+                ))
+            }
+        })
+        .transpose()?;
+    for required in ["episode_index", "frame_index", "timestamp"] {
+        if !info.features.contains_key(required) {
+            return Err(err(
+                &info_path,
+                format!("features.{required}"),
+                "missing (every LeRobot dataset has it)",
+            ));
+        }
+    }
+    let has_done = info.features.contains_key("next.done");
+    let has_task_index = info.features.contains_key("task_index");
+    let widths: Vec<usize> = obs_names.iter().map(|n| info.features[n].width()).collect();
+    let obs_dim: usize = widths.iter().sum();
+    let action_dim = action.width();
+    if obs_dim == 0 || action_dim == 0 {
+        return Err(err(
+            &info_path,
+            "features",
+            "an observation or action of width 0",
+        ));
+    }
+
+    let files = data_files(root)?;
+    // Rows per file from the footers, so that every file decodes straight into its own slice
+    // of the arrays, the files side by side on the pool.
+    let mut file_rows = Vec::with_capacity(files.len());
+    for path in &files {
+        let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
+        let rows = usize::try_from(builder.metadata().file_metadata().num_rows())
+            .map_err(|_| err(path, "parquet", "a negative row count"))?;
+        file_rows.push(rows);
+    }
+    let n: usize = file_rows.iter().sum();
+    if n != info.total_frames {
+        return Err(err(
+            &info_path,
+            "total_frames",
+            format!("{} but data/ holds {n} frames", info.total_frames),
+        ));
+    }
+    super::check_memory(root, n, obs_dim)?;
+    let mut obs = super::alloc::<f32>(root, "observations", n * obs_dim)?;
+    let mut actions = super::alloc::<f32>(root, "actions", n * action_dim)?;
+    let mut rewards = super::alloc::<f32>(root, "rewards", n)?;
+    let mut episode_index = super::alloc::<i64>(root, "episode_index", n)?;
+    let mut frame_index = super::alloc::<i64>(root, "frame_index", n)?;
+    let mut timestamps = super::alloc::<f32>(root, "timestamp", n)?;
+    let mut task_index = super::alloc::<i64>(root, "task_index", n)?;
+    let mut done = vec![false; if has_done { n } else { 0 }];
+
+    let mut columns: Vec<&str> = obs_names.iter().map(String::as_str).collect();
+    columns.extend(["action", "episode_index", "frame_index", "timestamp"]);
+    if let Some(r) = &reward {
+        columns.push(r);
+    }
+    if has_done {
+        columns.push("next.done");
+    }
+    if has_task_index {
+        columns.push("task_index");
+    }
+    let spec = Columns {
+        names: &columns,
+        obs: &obs_names,
+        widths: &widths,
+        obs_dim,
+        action_dim,
+        reward: reward.as_deref(),
+        has_done,
+        has_task_index,
+    };
+    {
+        let mut outs = Vec::with_capacity(files.len());
+        let (mut o, mut a, mut r) = (&mut obs[..], &mut actions[..], &mut rewards[..]);
+        let (mut e, mut f, mut t) = (
+            &mut episode_index[..],
+            &mut frame_index[..],
+            &mut timestamps[..],
+        );
+        let (mut k, mut dn) = (&mut task_index[..], &mut done[..]);
+        for &rows in &file_rows {
+            let take_done = if has_done { rows } else { 0 };
+            let (o1, o2) = o.split_at_mut(rows * obs_dim);
+            let (a1, a2) = a.split_at_mut(rows * action_dim);
+            let (r1, r2) = r.split_at_mut(rows);
+            let (e1, e2) = e.split_at_mut(rows);
+            let (f1, f2) = f.split_at_mut(rows);
+            let (t1, t2) = t.split_at_mut(rows);
+            let (k1, k2) = k.split_at_mut(rows);
+            let (d1, d2) = dn.split_at_mut(take_done);
+            outs.push(FileOut {
+                obs: o1,
+                actions: a1,
+                rewards: r1,
+                episode_index: e1,
+                frame_index: f1,
+                timestamps: t1,
+                task_index: k1,
+                done: d1,
+            });
+            (o, a, r, e, f, t, k, dn) = (o2, a2, r2, e2, f2, t2, k2, d2);
+        }
+        use rayon::prelude::*;
+        outs.into_par_iter()
+            .zip(files.par_iter())
+            .try_for_each(|(out, path)| decode_file(path, &spec, out))?;
+    }
+    // Which file each row came from: the files tile the rows in order.
+    let mut file_of_row_start: Vec<(usize, usize)> = Vec::with_capacity(files.len());
+    let mut row = 0;
+    for (fi, &rows) in file_rows.iter().enumerate() {
+        file_of_row_start.push((row, fi));
+        row += rows;
+    }
+
+    if n == 0 {
+        return Err(SiftError::Empty {
+            path: root.to_path_buf(),
+            what: "no frames in data/".into(),
+        });
+    }
+
+    // Episodes: contiguous runs of episode_index, 0, 1, 2… in order, frame_index 0..len.
+    let mut episodes = Vec::new();
+    let mut episode_file = Vec::new();
+    let mut start = 0;
+    let mut next_file = 0;
+    while start < n {
+        let e = episode_index[start];
+        if e != episodes.len() as i64 {
+            let message = if e < episodes.len() as i64 {
+                format!(
+                    "episode {e} appears again at frame {start} (rows must be in episode order)"
+                )
+            } else {
+                format!(
+                    "episode {} is missing: frame {start} belongs to episode {e}",
+                    episodes.len()
+                )
+            };
+            return Err(err(root, "episode_index", message));
+        }
+        let mut end = start;
+        while end < n && episode_index[end] == e {
+            if frame_index[end] != (end - start) as i64 {
+                return Err(err(
+                    root,
+                    "frame_index",
+                    format!(
+                        "episode {e}: frame {} has frame_index {}, expected {} (frames must be \
+                         contiguous from 0)",
+                        end,
+                        frame_index[end],
+                        end - start
+                    ),
+                ));
+            }
+            end += 1;
+        }
+        while next_file + 1 < file_of_row_start.len() && file_of_row_start[next_file + 1].0 <= start
+        {
+            next_file += 1;
+        }
+        episodes.push(Episode {
+            start,
+            len: end - start,
+        });
+        episode_file.push(file_of_row_start[next_file].1);
+        start = end;
+    }
+    if episodes.len() != info.total_episodes {
+        return Err(err(
+            &info_path,
+            "total_episodes",
+            format!(
+                "{} but data/ holds {} episodes",
+                info.total_episodes,
+                episodes.len()
+            ),
+        ));
+    }
+
+    let video_keys: Vec<String> = info
+        .features
+        .iter()
+        .filter(|(_, f)| f.dtype == "video")
+        .map(|(k, _)| k.clone())
+        .collect();
+    let rows = read_episode_rows(root, &video_keys)?;
+    if rows.len() != episodes.len() {
+        return Err(err(
+            &root.join("meta/episodes"),
+            "episode_index",
+            format!(
+                "{} episodes described, data/ holds {}",
+                rows.len(),
+                episodes.len()
+            ),
+        ));
+    }
+    let tasks = read_tasks(root)?;
+    let mut meta_episodes = Vec::with_capacity(episodes.len());
+    for (i, (row, ep)) in rows.into_iter().zip(&episodes).enumerate() {
+        if row.episode_index != i as i64 || row.length != ep.len {
+            return Err(err(
+                &root.join("meta/episodes"),
+                "length",
+                format!(
+                    "episode {} is described with {} frames, data/ holds episode {i} with {}",
+                    row.episode_index, row.length, ep.len
+                ),
+            ));
+        }
+        meta_episodes.push(LeRobotEpisode {
+            episode_index: row.episode_index,
+            tasks: row.tasks,
+            length: ep.len,
+            data_file: episode_file[i],
+            videos: row.videos,
+        });
+    }
+
+    // A partial load keeps whole episodes of the range.
+    let (first_episode, first_row, partial) = match &options.episodes {
+        Some(range) if *range != (0..episodes.len()) => {
+            if range.start >= range.end || range.end > episodes.len() {
+                return Err(SiftError::InvalidArgument(format!(
+                    "episodes {}..{} are not within the dataset's 0..{}",
+                    range.start,
+                    range.end,
+                    episodes.len()
+                )));
+            }
+            let lo = episodes[range.start].start;
+            let hi = episodes[range.end - 1].start + episodes[range.end - 1].len;
+            obs.truncate(hi * obs_dim);
+            obs.drain(..lo * obs_dim);
+            actions.truncate(hi * action_dim);
+            actions.drain(..lo * action_dim);
+            for v in [&mut rewards, &mut timestamps] {
+                v.truncate(hi);
+                v.drain(..lo);
+            }
+            for v in [&mut frame_index, &mut task_index] {
+                v.truncate(hi);
+                v.drain(..lo);
+            }
+            if has_done {
+                done.truncate(hi);
+                done.drain(..lo);
+            }
+            episodes = episodes[range.clone()]
+                .iter()
+                .map(|e| Episode {
+                    start: e.start - lo,
+                    len: e.len,
+                })
+                .collect();
+            meta_episodes = meta_episodes[range.clone()].to_vec();
+            (range.start, lo, true)
+        }
+        _ => (0, 0, false),
+    };
+
+    let layout = match trifinger_layout(&info, &obs_names) {
+        Some(layout) => layout,
+        None => {
+            let named = |name: &String| {
+                let f = &info.features[name];
+                (name.clone(), f.width(), f.names.clone())
+            };
+            Layout::generic(
+                obs_names.iter().map(named).collect(),
+                vec![named(&"action".to_string())],
+                column_bounds(&obs, obs_dim),
+                column_bounds(&actions, action_dim),
+            )
+        }
+    };
+    if !options.allow_non_finite
+        && let Some((row, col, value)) = crate::dataset::first_non_finite(&obs, obs_dim)
+    {
+        return Err(SiftError::NonFinite {
+            path: root.to_path_buf(),
+            array: "observation".into(),
+            row: row + first_row,
+            col,
+            value,
+            field: layout
+                .features()
+                .iter()
+                .find(|f| f.range.contains(&col))
+                .map(|f| format!(" ({})", f.name))
+                .unwrap_or_default(),
+        });
+    }
+    let n = rewards.len();
+    let mut timeouts = vec![false; n];
+    for ep in &episodes {
+        timeouts[ep.last()] = true;
+    }
+    let origin = Origin {
+        path: root.to_path_buf(),
+        format: FORMAT_NAME,
+        first_episode,
+        first_row,
+        partial,
+        chunk_rows: None,
+    };
+    let meta = LeRobotMeta {
+        root: root.to_path_buf(),
+        info: info.raw.clone(),
+        fps: info.fps,
+        obs_features: obs_names,
+        action_feature: "action".into(),
+        reward_feature: reward,
+        tasks,
+        episodes: meta_episodes,
+        data_files: files
+            .iter()
+            .map(|f| f.strip_prefix(root).unwrap_or(f).to_path_buf())
+            .collect(),
+        timestamps_s: timestamps,
+        frame_index,
+        task_index,
+        done: has_done.then_some(done),
+        stats: read_stats(root)?,
+    };
+    Ok(Dataset::new(layout, obs, actions, rewards, timeouts, episodes, origin)?.with_lerobot(meta))
+}
+
+/// `meta/stats.json`, where there is one.
+fn read_stats(root: &Path) -> Result<Option<serde_json::Value>> {
+    let path = root.join("meta/stats.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| SiftError::io(&path, "reading", e))?;
+    let stats = serde_json::from_str(&text)
+        .map_err(|e| err(&path, "stats.json", format!("not valid JSON: {e}")))?;
+    Ok(Some(stats))
+}
+
+/// Per-column minimum and maximum of row-major values (NaN ignored; 0 for a column of NaN).
+fn column_bounds(values: &[f32], width: usize) -> (Vec<f32>, Vec<f32>) {
+    use rayon::prelude::*;
+    let init = || (vec![f32::INFINITY; width], vec![f32::NEG_INFINITY; width]);
+    let (mut low, mut high) = values
+        .par_chunks(width * 4096)
+        .fold(init, |(mut lo, mut hi), block| {
+            for row in block.chunks_exact(width) {
+                for ((l, h), &v) in lo.iter_mut().zip(hi.iter_mut()).zip(row) {
+                    *l = l.min(v);
+                    *h = h.max(v);
+                }
+            }
+            (lo, hi)
+        })
+        .reduce(init, |(mut a, mut b), (c, d)| {
+            for (x, y) in a.iter_mut().zip(c) {
+                *x = x.min(y);
+            }
+            for (x, y) in b.iter_mut().zip(d) {
+                *x = x.max(y);
+            }
+            (a, b)
+        });
+    for (l, h) in low.iter_mut().zip(high.iter_mut()) {
+        if !l.is_finite() || !h.is_finite() {
+            *l = 0.0;
+            *h = 0.0;
+        }
+    }
+    (low, high)
+}

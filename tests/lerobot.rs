@@ -1,0 +1,584 @@
+//! LeRobot v3.0: a dataset written by the official library (`tests/fixtures/lerobot/`, made by
+//! `tools/lerobot_official.py`) reads with the values it was written from; Sift's exports read
+//! back equal and match what the official `LeRobotDataset` read from the same exports (shipped
+//! as JSON, since the official library needs torch); bad inputs give errors that name the file
+//! and the field; the CLI inspects, validates, filters and exports a LeRobot folder.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use sift::dataset::Dataset;
+use sift::formats::{self, ReadOptions};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/lerobot")
+        .join(name)
+}
+
+fn generic() -> PathBuf {
+    fixture("sample-generic")
+}
+
+fn read(path: &Path) -> Dataset {
+    formats::read(path, &ReadOptions::default()).unwrap()
+}
+
+/// Copies a directory tree.
+fn copy_tree(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).unwrap();
+    for entry in std::fs::read_dir(src).unwrap() {
+        let entry = entry.unwrap();
+        let to = dst.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_tree(&entry.path(), &to);
+        } else {
+            std::fs::copy(entry.path(), &to).unwrap();
+        }
+    }
+}
+
+/// The fixture's source values: its episodes are the sample's first five, cut to 40 frames.
+#[test]
+fn the_official_writers_dataset_reads_with_the_values_it_was_written_from() {
+    let ds = read(&generic());
+    let sample = read(&common::sample());
+    let layout = ds.layout();
+    assert!(!layout.is_trifinger());
+    assert_eq!(layout.name(), "generic/lerobot");
+    let names: Vec<&str> = layout.features().iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(
+        names,
+        ["observation.state", "observation.environment_state"]
+    );
+    assert_eq!((ds.obs_dim(), ds.action_dim()), (24, 9));
+    assert_eq!(layout.features()[0].component_names[9], "joint_velocity_0");
+    assert_eq!(ds.n_episodes(), 5);
+    assert!(ds.episodes().iter().all(|e| e.len == 40));
+    assert!(ds.has_reward());
+    let sample_layout = sample.layout();
+    use sift::dataset::FieldName as F;
+    for (e, ep) in ds.episodes().iter().enumerate() {
+        let src_start = sample.episodes()[e].start;
+        for k in 0..ep.len {
+            let (row, src) = (ds.obs_row(ep.start + k), sample.obs_row(src_start + k));
+            let mut expected = Vec::new();
+            for f in [
+                F::JointPosition,
+                F::JointVelocity,
+                F::ObjectPosition,
+                F::DesiredGoal,
+            ] {
+                expected.extend_from_slice(&src[sample_layout.range(f)]);
+            }
+            assert_eq!(row, expected.as_slice(), "episode {e} frame {k}");
+            assert_eq!(
+                ds.action_row(ep.start + k),
+                sample.action_row(src_start + k)
+            );
+            assert_eq!(ds.rewards()[ep.start + k], sample.rewards()[src_start + k]);
+        }
+    }
+    let meta = ds.lerobot().unwrap();
+    assert_eq!(meta.fps, 50.0);
+    assert_eq!(
+        meta.tasks,
+        ["push the cube to the goal", "push the cube, weak policy"]
+    );
+    assert_eq!(meta.episodes[1].tasks, ["push the cube, weak policy"]);
+    assert_eq!(meta.video_keys(), ["observation.images.top"]);
+    let seg = &meta.episodes[2].videos[0];
+    assert_eq!((seg.chunk_index, seg.file_index), (0, 0));
+    assert!((seg.from_timestamp_s - 1.6).abs() < 1e-9, "{seg:?}");
+    assert!((seg.to_timestamp_s - 2.4).abs() < 1e-9, "{seg:?}");
+    assert!(meta.done.as_ref().unwrap()[39]);
+    assert_eq!(meta.timestamps_s[39], 39.0 / 50.0);
+}
+
+#[test]
+fn obs_features_choose_the_observation_and_refuse_what_is_not_a_float_vector() {
+    let options = ReadOptions {
+        obs_features: Some(vec!["observation.environment_state".into()]),
+        ..ReadOptions::default()
+    };
+    let ds = formats::read(&generic(), &options).unwrap();
+    assert_eq!(ds.obs_dim(), 6);
+    for (bad, says) in [
+        ("observation.images.top", "dtype video"),
+        ("observation.nothing", "no such feature"),
+        ("timestamp", "index column"),
+    ] {
+        let options = ReadOptions {
+            obs_features: Some(vec![bad.into()]),
+            ..ReadOptions::default()
+        };
+        let e = formats::read(&generic(), &options).unwrap_err().to_string();
+        assert!(e.contains(bad) && e.contains(says), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn a_partial_load_keeps_whole_episodes_and_their_metadata() {
+    let options = ReadOptions {
+        episodes: Some(1..3),
+        ..ReadOptions::default()
+    };
+    let part = formats::read(&generic(), &options).unwrap();
+    let all = read(&generic());
+    assert_eq!(part.n_episodes(), 2);
+    assert_eq!(part.obs_row(0), all.obs_row(40));
+    assert_eq!(part.origin().first_episode, 1);
+    let meta = part.lerobot().unwrap();
+    assert_eq!(meta.episodes[0].episode_index, 1);
+    assert_eq!(meta.timestamps_s.len(), 80);
+}
+
+/// Writes a minimal selection of `selected` out of `n` episodes.
+fn selection(dir: &Path, n: usize, selected: &[usize]) -> PathBuf {
+    let episodes: Vec<Value> = (0..n)
+        .map(|i| serde_json::json!({"index": i, "selected": selected.contains(&i)}))
+        .collect();
+    let path = dir.join("selection.json");
+    std::fs::write(
+        &path,
+        serde_json::json!({"version": 1, "episodes": episodes}).to_string(),
+    )
+    .unwrap();
+    path
+}
+
+/// Sums, first and last rows of every loaded column of each episode, as the official dump
+/// writes them, compared with the official library's reading.
+fn assert_matches_official(ds: &Dataset, official: &Value) {
+    let meta = ds.lerobot().unwrap();
+    assert_eq!(official["codebase_version"], "v3.0");
+    assert_eq!(
+        official["total_episodes"].as_u64().unwrap() as usize,
+        ds.n_episodes()
+    );
+    assert_eq!(
+        official["total_frames"].as_u64().unwrap() as usize,
+        ds.n_transitions()
+    );
+    assert_eq!(
+        official["num_frames"].as_u64().unwrap() as usize,
+        ds.n_transitions()
+    );
+    let close = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a - b).abs() <= 1e-4 * (1.0 + a.abs().max(b.abs())),
+            "{what}: Sift {a}, official {b}"
+        );
+    };
+    let episodes = official["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), ds.n_episodes());
+    let layout = ds.layout();
+    for (e, (ep, off)) in ds.episodes().iter().zip(episodes).enumerate() {
+        assert_eq!(off["episode_index"].as_u64().unwrap() as usize, e);
+        assert_eq!(off["length"].as_u64().unwrap() as usize, ep.len);
+        assert_eq!(off["from"].as_u64().unwrap() as usize, ep.start);
+        assert_eq!(off["to"].as_u64().unwrap() as usize, ep.start + ep.len);
+        let tasks: Vec<String> = off["tasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_str().unwrap().to_string())
+            .collect();
+        assert_eq!(tasks, meta.episodes[e].tasks, "episode {e}");
+        let features = layout
+            .features()
+            .iter()
+            .map(|f| (f, false))
+            .chain(layout.action_features().iter().map(|f| (f, true)));
+        let name_of = |f: &sift::dataset::Feature, action: bool| -> String {
+            if action {
+                "action".into()
+            } else if layout.is_trifinger() {
+                "observation.state".into()
+            } else {
+                f.name.clone()
+            }
+        };
+        for (f, action) in features {
+            let name = name_of(f, action);
+            let row = |r: usize| -> &[f32] {
+                if action {
+                    ds.action_row(r)
+                } else {
+                    ds.obs_row(r)
+                }
+            };
+            // A TriFinger layout's features are the fields of one observation.state.
+            for (k, col) in f.range.clone().enumerate() {
+                let j = if layout.is_trifinger() && !action {
+                    col
+                } else {
+                    k
+                };
+                let sum: f64 = ep.rows().map(|r| f64::from(row(r)[col])).sum();
+                close(
+                    sum,
+                    off["sums"][&name][j].as_f64().unwrap(),
+                    &format!("{name}[{j}] sum, episode {e}"),
+                );
+                close(
+                    f64::from(row(ep.start)[col]),
+                    off["first"][&name][j].as_f64().unwrap(),
+                    &format!("{name}[{j}] first"),
+                );
+                close(
+                    f64::from(row(ep.last())[col]),
+                    off["last"][&name][j].as_f64().unwrap(),
+                    &format!("{name}[{j}] last"),
+                );
+            }
+        }
+        let reward: f64 = ep.rows().map(|r| f64::from(ds.rewards()[r])).sum();
+        close(
+            reward,
+            off["sums"]["next.reward"][0].as_f64().unwrap(),
+            "reward sum",
+        );
+        let ts: f64 = ep.rows().map(|r| f64::from(meta.timestamps_s[r])).sum();
+        close(
+            ts,
+            off["sums"]["timestamp"][0].as_f64().unwrap(),
+            "timestamp sum",
+        );
+        let index_sum: f64 = ep.rows().map(|r| r as f64).sum();
+        if let Some(ix) = off["sums"].get("index") {
+            close(index_sum, ix[0].as_f64().unwrap(), "index sum");
+        }
+        close(
+            (e * ep.len) as f64,
+            off["sums"]["episode_index"][0].as_f64().unwrap(),
+            "episode_index sum",
+        );
+        for seg in &meta.episodes[e].videos {
+            let v = &off["videos"][&seg.key];
+            close(
+                seg.from_timestamp_s,
+                v["from_timestamp"].as_f64().unwrap(),
+                "video from",
+            );
+            close(
+                seg.to_timestamp_s,
+                v["to_timestamp"].as_f64().unwrap(),
+                "video to",
+            );
+            assert_eq!(v["file_index"].as_i64().unwrap(), seg.file_index);
+        }
+    }
+}
+
+#[test]
+fn an_export_of_a_lerobot_subset_reads_back_equal_and_as_the_official_library_read_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let sel = selection(dir.path(), 5, &[1, 3]);
+    let out = dir.path().join("subset");
+    common::sift_ok(&[
+        "export",
+        generic().to_str().unwrap(),
+        "--result",
+        sel.to_str().unwrap(),
+        "--format",
+        "lerobot",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let src = read(&generic());
+    let ds = read(&out);
+    assert_eq!(ds.n_episodes(), 2);
+    for (k, e) in [1usize, 3].into_iter().enumerate() {
+        let (a, b) = (src.episodes()[e], ds.episodes()[k]);
+        assert_eq!(a.len, b.len);
+        let w = src.obs_dim();
+        assert_eq!(
+            &src.observations()[a.start * w..(a.start + a.len) * w],
+            &ds.observations()[b.start * w..(b.start + b.len) * w]
+        );
+        assert_eq!(
+            src.lerobot().unwrap().episodes[e].videos,
+            ds.lerobot().unwrap().episodes[k].videos,
+            "the video segments keep their files and timestamps"
+        );
+        assert_eq!(
+            src.lerobot().unwrap().episodes[e].tasks,
+            ds.lerobot().unwrap().episodes[k].tasks
+        );
+    }
+    // The video file is copied byte for byte, not re-encoded.
+    let video = "videos/observation.images.top/chunk-000/file-000.mp4";
+    assert_eq!(
+        std::fs::read(generic().join(video)).unwrap(),
+        std::fs::read(out.join(video)).unwrap()
+    );
+    // What the official library read from this same export.
+    let official: Value =
+        serde_json::from_slice(&std::fs::read(fixture("sift-export.official.json")).unwrap())
+            .unwrap();
+    assert_matches_official(&ds, &official);
+    // The official reading decodes the copied video at each episode's timestamps: the fixture's
+    // frames have brightness (5 frame + 40 source episode) mod 256 (H.264 is lossy: +-3).
+    for (k, e) in [1usize, 3].into_iter().enumerate() {
+        let v = &official["episodes"][k]["videos"]["observation.images.top"];
+        let expect = |frame: usize| ((frame * 5 + e * 40) % 256) as f64;
+        let (first, last) = (
+            v["first_frame_mean"].as_f64().unwrap(),
+            v["last_frame_mean"].as_f64().unwrap(),
+        );
+        assert!(
+            (first - expect(0)).abs() <= 3.0,
+            "episode {k}: first frame {first}"
+        );
+        assert!(
+            (last - expect(39)).abs() <= 3.0,
+            "episode {k}: last frame {last}"
+        );
+    }
+    // The statistics agree with the data (the validate check), for the subset.
+    let report = sift::dataset::checks::run_checks(&ds);
+    assert!(report.ok(), "{report:?}");
+    assert!(
+        report
+            .checks
+            .iter()
+            .any(|c| c.name == "stats" && c.checked > 0)
+    );
+}
+
+#[test]
+fn trifinger_data_exports_as_lerobot_and_reads_back_with_its_trifinger_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let sel = selection(dir.path(), 40, &[0, 5, 9]);
+    let out = dir.path().join("push-lerobot");
+    common::sift_ok(&[
+        "export",
+        common::sample().to_str().unwrap(),
+        "--result",
+        sel.to_str().unwrap(),
+        "--format",
+        "lerobot",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let src = read(&common::sample());
+    let ds = read(&out);
+    assert_eq!(ds.layout().name(), "push/v1");
+    assert_eq!(ds.n_episodes(), 3);
+    for (k, e) in [0usize, 5, 9].into_iter().enumerate() {
+        let (a, b) = (src.episodes()[e], ds.episodes()[k]);
+        assert_eq!(a.len, b.len);
+        for t in 0..a.len {
+            assert_eq!(src.obs_row(a.start + t), ds.obs_row(b.start + t));
+            assert_eq!(src.action_row(a.start + t), ds.action_row(b.start + t));
+            assert_eq!(src.rewards()[a.start + t], ds.rewards()[b.start + t]);
+        }
+    }
+    let official: Value =
+        serde_json::from_slice(&std::fs::read(fixture("sample-trifinger.official.json")).unwrap())
+            .unwrap();
+    assert_matches_official(&ds, &official);
+    // The official __getitem__ gave each episode's first and last frame with the same values.
+    assert_eq!(official["getitem_checked"], 6);
+    let report = sift::dataset::checks::run_checks(&ds);
+    assert!(report.ok(), "{report:?}");
+}
+
+#[test]
+fn augmented_trifinger_data_exports_as_lerobot_x3() {
+    let dir = tempfile::tempdir().unwrap();
+    let sel = selection(dir.path(), 40, &[2, 3]);
+    let out = dir.path().join("x3");
+    common::sift_ok(&[
+        "export",
+        common::sample().to_str().unwrap(),
+        "--result",
+        sel.to_str().unwrap(),
+        "--format",
+        "lerobot",
+        "--augment",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let ds = read(&out);
+    assert_eq!(ds.n_episodes(), 6);
+    assert!(sift::dataset::checks::run_checks(&ds).ok());
+    // Augmenting a generic dataset is refused, and leaves nothing behind.
+    let sel = selection(dir.path(), 5, &[0]);
+    let refused = dir.path().join("refused");
+    let run = common::sift(&[
+        "export",
+        generic().to_str().unwrap(),
+        "--result",
+        sel.to_str().unwrap(),
+        "--format",
+        "lerobot",
+        "--augment",
+        "--out",
+        refused.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("symmetry"), "{stderr}");
+    assert!(!refused.exists());
+}
+
+/// Copies the fixture, lets `edit` break it, and returns the error of reading it.
+fn broken(edit: impl FnOnce(&Path)) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    copy_tree(&generic(), &root);
+    edit(&root);
+    formats::read(&root, &ReadOptions::default())
+        .map(|_| "read without error".to_string())
+        .unwrap_or_else(|e| e.to_string())
+}
+
+fn edit_info(root: &Path, f: impl FnOnce(&mut Value)) {
+    let path = root.join("meta/info.json");
+    let mut info: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    f(&mut info);
+    std::fs::write(&path, info.to_string()).unwrap();
+}
+
+/// Rewrites the data file with `episode_index` changed by `f`.
+fn edit_episode_index(root: &Path, f: impl Fn(i64) -> i64) {
+    use arrow_array::cast::AsArray;
+    use arrow_array::types::Int64Type;
+    use std::sync::Arc;
+    let path = root.join("data/chunk-000/file-000.parquet");
+    let file = std::fs::File::open(&path).unwrap();
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap();
+    let batches: Vec<_> = reader.map(|b| b.unwrap()).collect();
+    let schema = batches[0].schema();
+    let i = schema.index_of("episode_index").unwrap();
+    let edited: Vec<_> = batches
+        .iter()
+        .map(|b| {
+            let mut cols = b.columns().to_vec();
+            let e = cols[i].as_primitive::<Int64Type>();
+            cols[i] = Arc::new(arrow_array::Int64Array::from_iter_values(
+                e.values().iter().map(|&v| f(v)),
+            ));
+            arrow_array::RecordBatch::try_new(schema.clone(), cols).unwrap()
+        })
+        .collect();
+    let out = std::fs::File::create(&path).unwrap();
+    let mut w = parquet::arrow::ArrowWriter::try_new(out, schema.clone(), None).unwrap();
+    for b in &edited {
+        w.write(b).unwrap();
+    }
+    w.close().unwrap();
+}
+
+#[test]
+fn bad_lerobot_inputs_give_errors_that_name_the_file_and_the_field() {
+    let e = broken(|root| std::fs::remove_dir_all(root.join("meta/episodes")).unwrap());
+    assert!(e.contains("meta/episodes"), "{e}");
+    let e = broken(|root| {
+        edit_info(root, |i| {
+            i["features"]["observation.state"]["dtype"] = "int64".into()
+        })
+    });
+    assert!(
+        e.contains("info.json") && e.contains("observation.state") && e.contains("int64"),
+        "{e}"
+    );
+    let e = broken(|root| edit_info(root, |i| i["codebase_version"] = "v2.1".into()));
+    assert!(e.contains("codebase_version") && e.contains("v2.1"), "{e}");
+    let e = broken(|root| std::fs::write(root.join("meta/info.json"), "{ not json").unwrap());
+    assert!(e.contains("info.json") && e.contains("JSON"), "{e}");
+    let e = broken(|root| edit_episode_index(root, |v| if v >= 2 { v + 1 } else { v }));
+    assert!(
+        e.contains("episode_index") && e.contains("episode 2 is missing"),
+        "{e}"
+    );
+    let e = broken(|root| {
+        let path = root.join("data/chunk-000/file-000.parquet");
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    });
+    assert!(
+        e.contains("file-000.parquet") && e.contains("parquet"),
+        "{e}"
+    );
+    let e = broken(|root| edit_info(root, |i| i["total_frames"] = 201.into()));
+    assert!(e.contains("total_frames") && e.contains("200"), "{e}");
+    // Without meta/info.json the folder is not a LeRobot dataset at all.
+    let e = broken(|root| std::fs::remove_file(root.join("meta/info.json")).unwrap());
+    assert!(e.contains("meta/info.json"), "{e}");
+}
+
+#[test]
+fn validate_checks_timestamps_and_statistics_of_a_lerobot_dataset() {
+    let ds = read(&generic());
+    let report = sift::dataset::checks::run_checks(&ds);
+    let names: Vec<&str> = report.checks.iter().map(|c| c.name).collect();
+    assert_eq!(names, ["finite", "timestamps", "done", "stats"]);
+    assert!(report.ok(), "{report:?}");
+    // Stale statistics are caught.
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    copy_tree(&generic(), &root);
+    let path = root.join("meta/stats.json");
+    let mut stats: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    stats["action"]["max"][3] = 5.0.into();
+    std::fs::write(&path, stats.to_string()).unwrap();
+    let run = common::sift(&["validate", root.to_str().unwrap()]);
+    assert!(!run.status.success());
+    let out =
+        String::from_utf8_lossy(&run.stdout).to_string() + &String::from_utf8_lossy(&run.stderr);
+    assert!(out.contains("stats"), "{out}");
+}
+
+#[test]
+fn the_cli_inspects_validates_and_filters_a_lerobot_folder() {
+    let path = generic();
+    let inspect = common::sift_ok(&["inspect", path.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&inspect.stdout);
+    assert!(
+        text.contains("lerobot") && text.contains("observation.environment_state"),
+        "{text}"
+    );
+    common::sift_ok(&["validate", path.to_str().unwrap()]);
+    // The filter on data of another robot: a larger generic set, the sample as LeRobot with a
+    // robot type that is not TriFinger's.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("generic");
+    let sel = selection(dir.path(), 40, &(0..40).collect::<Vec<_>>());
+    common::sift_ok(&[
+        "export",
+        common::sample().to_str().unwrap(),
+        "--result",
+        sel.to_str().unwrap(),
+        "--format",
+        "lerobot",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    edit_info(&out, |i| i["robot_type"] = "other_arm".into());
+    assert_eq!(read(&out).layout().name(), "generic/lerobot");
+    let result = dir.path().join("r.json");
+    common::sift_ok(&[
+        "filter",
+        out.to_str().unwrap(),
+        "--out",
+        result.to_str().unwrap(),
+        "--epochs",
+        "2",
+        "--max-turns",
+        "2",
+    ]);
+    let r: Value = serde_json::from_slice(&std::fs::read(&result).unwrap()).unwrap();
+    let episodes = r["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 40);
+    let selected = episodes.iter().filter(|e| e["selected"] == true).count();
+    assert!(selected > 0 && selected < 40, "{selected}");
+}
