@@ -582,3 +582,49 @@ fn the_cli_inspects_validates_and_filters_a_lerobot_folder() {
     let selected = episodes.iter().filter(|e| e["selected"] == true).count();
     assert!(selected > 0 && selected < 40, "{selected}");
 }
+
+#[test]
+fn without_a_reward_the_filter_seeds_from_review_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("no-reward");
+    copy_tree(&generic(), &root);
+    edit_info(&root, |i| {
+        i["features"].as_object_mut().unwrap().remove("next.reward");
+    });
+    let ds = read(&root);
+    assert!(!ds.has_reward());
+    assert!(ds.rewards().iter().all(|&r| r == 0.0));
+    let result = dir.path().join("r.json");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "filter",
+            root.to_str().unwrap(),
+            "--out",
+            result.to_str().unwrap(),
+            "--epochs",
+            "2",
+            "--max-turns",
+            "2",
+        ];
+        a.extend_from_slice(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    // No reward and no review: a clear refusal, nothing written.
+    let a = args(&["--no-review"]);
+    let run = common::sift(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("review"), "{stderr}");
+    assert!(!result.exists());
+    // Two reviewed experts and one non-expert seed it; their labels are their selection.
+    let review = dir.path().join("review.csv");
+    std::fs::write(&review, "episode,is_expert\n0,1\n2,1\n1,0\n").unwrap();
+    let a = args(&["--review", review.to_str().unwrap()]);
+    common::sift_ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let r: Value = serde_json::from_slice(&std::fs::read(&result).unwrap()).unwrap();
+    let episodes = r["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 5);
+    assert_eq!(episodes[0]["selected"], true);
+    assert_eq!(episodes[2]["selected"], true);
+    assert_eq!(episodes[1]["selected"], false);
+}

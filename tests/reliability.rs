@@ -13,7 +13,7 @@ fn a_quick_corruption_campaign_finds_no_panic_and_no_crash() {
         "bench",
         "corrupt",
         "--cases",
-        "400",
+        "500",
         "--seed",
         "7",
         "--json",
@@ -22,9 +22,9 @@ fn a_quick_corruption_campaign_finds_no_panic_and_no_crash() {
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(run.status.success(), "{stdout}");
     let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
-    assert_eq!(report["cases"], 400);
+    assert_eq!(report["cases"], 500);
     assert_eq!(report["bugs"].as_array().unwrap().len(), 0, "{stdout}");
-    for format in ["v1", "zarr", "hdf5", "mcap"] {
+    for format in ["v1", "zarr", "hdf5", "mcap", "lerobot"] {
         let outcomes = report["by_format"][format].as_object().unwrap();
         let total: u64 = outcomes.values().map(|v| v.as_u64().unwrap()).sum();
         assert_eq!(total, 100, "{format}");
@@ -37,7 +37,7 @@ fn a_quick_corruption_campaign_finds_no_panic_and_no_crash() {
         assert!(errors >= 50, "{format}: {outcomes:?}");
     }
     // The same seed gives the same report (timings aside).
-    let again = common::sift(&["bench", "corrupt", "--cases", "400", "--seed", "7"]);
+    let again = common::sift(&["bench", "corrupt", "--cases", "500", "--seed", "7"]);
     let line = String::from_utf8_lossy(&again.stdout)
         .lines()
         .last()

@@ -461,8 +461,7 @@ pub fn features_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         return;
     };
     ui.horizontal(|ui| {
-        ui.label("feature");
-        egui::ComboBox::from_id_salt("feature_plot")
+        egui::ComboBox::new("feature_plot", "feature")
             .selected_text(&chosen.name)
             .show_ui(ui, |ui| {
                 for (f, _) in &features {

@@ -764,10 +764,10 @@ fn a_lerobot_dataset_opens_with_feature_plots_instead_of_the_arena_and_exports_a
     h.state_mut().push(Command::Focus(2));
     h.run_steps(3);
     // The episode panel plots features by name; the arena's toggles are not there.
-    h.get_by_label("observation.state");
     assert!(h.query_by_label("-120°").is_none());
     assert!(h.query_by_label("x3 with the -120 / -240 copies").is_none());
-    h.get_by_label("observation.state").click();
+    assert_eq!(h.state().state.feature_plot, "");
+    h.get_by_label("feature").click();
     h.run_steps(2);
     h.get_by_label("action").click();
     h.run_steps(2);

@@ -38,6 +38,7 @@ use serde_json::{Value, json};
 use crate::dataset::lerobot::LeRobotMeta;
 use crate::dataset::{Dataset, RowSource, Task};
 use crate::error::{Result, SiftError};
+use crate::formats::lerobot::reader_options;
 use crate::formats::{Overwrite, ProgressFn, atomic};
 
 /// Frames per second of TriFinger data (20 ms steps, TRIFINGER.md section 1).
@@ -416,8 +417,9 @@ fn from_lerobot(
         let src = meta.root.join(&meta.data_files[f]);
         let (rel, chunk, file) = chunk_file("data", out_n, "parquet");
         let reader = File::open(&src).map_err(|e| SiftError::io(&src, "opening", e))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(reader)
-            .map_err(|e| err(&src, "parquet", e.to_string()))?;
+        let builder =
+            ParquetRecordBatchReaderBuilder::try_new_with_options(reader, reader_options())
+                .map_err(|e| err(&src, "parquet", e.to_string()))?;
         let schema = builder.schema().clone();
         let ep_col = schema
             .index_of("episode_index")
@@ -588,7 +590,7 @@ fn episodes_meta(
     let mut new_index: Vec<i64> = Vec::new();
     for path in &files {
         let f = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-        let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+        let reader = ParquetRecordBatchReaderBuilder::try_new_with_options(f, reader_options())
             .and_then(|b| b.build())
             .map_err(|e| err(path, "parquet", e.to_string()))?;
         for batch in reader {

@@ -21,6 +21,7 @@ use arrow_array::{Array, ArrayRef, RecordBatch};
 use arrow_schema::DataType;
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::schema::types::SchemaDescriptor;
 
 use super::ReadOptions;
 use crate::dataset::layout::{ACTION_DIM, LayoutKind};
@@ -42,6 +43,13 @@ const INDEX_COLUMNS: [&str; 5] = [
 ];
 /// Rows per decoded batch: large enough to amortise the decoder, small enough to stay in cache.
 const BATCH_ROWS: usize = 8192;
+
+/// How Sift opens LeRobot's parquet files: the schema from the parquet footer alone. The embedded
+/// Arrow schema (`ARROW:schema`, a flatbuffer) is not decoded: arrow-ipc 58 panics on a damaged
+/// one (the corruption campaign found it), and the parquet schema says all Sift needs.
+pub fn reader_options() -> parquet::arrow::arrow_reader::ArrowReaderOptions {
+    parquet::arrow::arrow_reader::ArrowReaderOptions::new().with_skip_arrow_metadata(true)
+}
 
 /// Whether `path` is a LeRobot dataset folder.
 pub fn is_lerobot(path: &Path) -> bool {
@@ -282,7 +290,7 @@ fn open_parquet(
     columns: &[&str],
 ) -> Result<parquet::arrow::arrow_reader::ParquetRecordBatchReader> {
     let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+    let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
         .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
     let schema = builder.schema().clone();
     let mut roots = Vec::with_capacity(columns.len());
@@ -421,26 +429,6 @@ fn append_ints(path: &Path, name: &str, col: &ArrayRef, out: &mut Vec<i64>) -> R
     Ok(())
 }
 
-/// Appends a boolean column (or a fixed-size list of one boolean) to `out`.
-fn append_bools(path: &Path, name: &str, col: &ArrayRef, out: &mut Vec<bool>) -> Result<()> {
-    let col = match col.data_type() {
-        DataType::FixedSizeList(_, 1) => col.as_fixed_size_list().values().clone(),
-        _ => col.clone(),
-    };
-    match col.data_type() {
-        DataType::Boolean => {
-            let b = col.as_boolean();
-            out.extend((0..b.len()).map(|i| b.is_valid(i) && b.value(i)));
-            Ok(())
-        }
-        other => Err(err(
-            path,
-            name,
-            format!("column type {other}: expected booleans"),
-        )),
-    }
-}
-
 /// `batch`'s column `name` (the projection asked for it, so it is there).
 fn column<'a>(path: &Path, batch: &'a RecordBatch, name: &str) -> Result<&'a ArrayRef> {
     batch
@@ -498,7 +486,7 @@ fn read_tasks(root: &Path) -> Result<Vec<String>> {
         return Ok(Vec::new());
     }
     let file = File::open(&path).map_err(|e| SiftError::io(&path, "opening", e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+    let reader = ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
         .and_then(|b| b.build())
         .map_err(|e| {
             err(
@@ -583,11 +571,12 @@ pub fn read_episode_rows(root: &Path, video_keys: &[String]) -> Result<Vec<Episo
     for path in &files {
         let mut columns = vec!["episode_index".to_string(), "length".to_string()];
         let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-        let has_tasks = ParquetRecordBatchReaderBuilder::try_new(file)
-            .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?
-            .schema()
-            .index_of("tasks")
-            .is_ok();
+        let has_tasks =
+            ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
+                .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?
+                .schema()
+                .index_of("tasks")
+                .is_ok();
         if has_tasks {
             columns.push("tasks".into());
         }
@@ -696,7 +685,6 @@ fn trifinger_layout(info: &Info, obs: &[String]) -> Option<Layout> {
 
 /// The columns the data pass decodes.
 struct Columns<'a> {
-    names: &'a [&'a str],
     obs: &'a [String],
     widths: &'a [usize],
     obs_dim: usize,
@@ -718,35 +706,118 @@ struct FileOut<'a> {
     done: &'a mut [bool],
 }
 
-/// Copies `src` into `dst[at..]`, failing when the file holds more rows than its footer said.
-fn put<T: Copy>(path: &Path, name: &str, dst: &mut [T], at: usize, src: &[T]) -> Result<()> {
-    let end = at + src.len();
-    if end > dst.len() {
-        return Err(err(
-            path,
-            name,
-            "more values than the file's footer announces",
-        ));
-    }
-    dst[at..end].copy_from_slice(src);
-    Ok(())
+/// Reusable buffers of the column decoder (one set per file: no allocation per batch).
+#[derive(Default)]
+struct Scratch {
+    def: Vec<i16>,
+    rep: Vec<i16>,
+    f32s: Vec<f32>,
+    f64s: Vec<f64>,
+    i64s: Vec<i64>,
+    i32s: Vec<i32>,
+    bools: Vec<bool>,
 }
 
-/// Decodes one data file into its slices of the arrays.
-fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> {
-    let (d, w) = (spec.obs_dim, spec.action_dim);
-    let mut row = 0usize;
-    let mut ints = Vec::new();
-    let mut bools = Vec::new();
-    for batch in open_parquet(path, spec.names)? {
-        let batch = batch.map_err(|e| {
+/// The leaf column of top-level field `name` (LeRobot's features have one leaf each).
+fn leaf_index(path: &Path, schema: &SchemaDescriptor, name: &str) -> Result<usize> {
+    let hits: Vec<usize> = (0..schema.num_columns())
+        .filter(|&i| schema.column(i).path().parts().first().map(String::as_str) == Some(name))
+        .collect();
+    match hits.as_slice() {
+        [i] => Ok(*i),
+        [] => Err(err(path, name, "no such column")),
+        _ => Err(err(path, name, "a nested column with several leaves")),
+    }
+}
+
+/// Reads `rows` records of `width` values each (`repeated`: stored as lists) from a column
+/// reader of any type, through `read` (which appends one batch of records to the scratch
+/// buffers and returns how many records, values and levels it read), checking that every record
+/// has exactly `width` non-null values.
+fn read_leaf(
+    path: &Path,
+    name: &str,
+    (rows, width, repeated): (usize, usize, bool),
+    scratch: &mut Scratch,
+    mut read: impl FnMut(usize, &mut Scratch) -> parquet::errors::Result<(usize, usize, usize)>,
+    mut store: impl FnMut(usize, usize, &Scratch) -> Result<()>,
+) -> Result<()> {
+    let mut done = 0;
+    while done < rows {
+        scratch.def.clear();
+        scratch.rep.clear();
+        let want = (rows - done).min(BATCH_ROWS);
+        let (records, values, levels) = read(want, scratch).map_err(|e| {
             err(
                 path,
-                "parquet",
+                name,
                 format!("cannot decode (truncated or corrupt?): {e}"),
             )
         })?;
-        let rows = batch.num_rows();
+        if records == 0 {
+            return Err(err(
+                path,
+                name,
+                format!("{done} of the row group's {rows} rows decoded (truncated?)"),
+            ));
+        }
+        if values != records * width {
+            return Err(err(
+                path,
+                name,
+                format!(
+                    "{values} values in {records} rows, expected {width} per row (nulls or \
+                     rows of another length)"
+                ),
+            ));
+        }
+        if repeated {
+            // Each record starts a list (repetition level 0) every `width` values, and no other
+            // value does: as many zeros as records, one at each start (the count vectorises).
+            let rep = &scratch.rep;
+            let starts_ok = levels == values
+                && rep.len() == values
+                && rep.iter().filter(|&&r| r == 0).count() == records
+                && rep.iter().step_by(width).all(|&r| r == 0);
+            if !starts_ok {
+                return Err(err(
+                    path,
+                    name,
+                    format!("rows of other lengths than {width} values"),
+                ));
+            }
+        } else if width != 1 {
+            return Err(err(
+                path,
+                name,
+                format!("one value per row, info.json says {width}"),
+            ));
+        }
+        store(done, records, scratch)?;
+        done += records;
+    }
+    Ok(())
+}
+
+/// Decodes one data file into its slices of the arrays, from the column chunks directly (no
+/// Arrow arrays in between: the values land in reused buffers and are copied once).
+fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> {
+    use parquet::column::reader::ColumnReader;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let (d, w) = (spec.obs_dim, spec.action_dim);
+    let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
+    let reader = SerializedFileReader::new(file)
+        .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
+    let schema = reader.metadata().file_metadata().schema_descr_ptr();
+    let leaf = |name: &str| leaf_index(path, &schema, name);
+    let mut scratch = Scratch::default();
+    let mut row = 0usize;
+    for g in 0..reader.num_row_groups() {
+        let group = reader
+            .get_row_group(g)
+            .map_err(|e| err(path, "parquet", format!("row group {g}: {e}")))?;
+        let rows = usize::try_from(group.metadata().num_rows())
+            .map_err(|_| err(path, "parquet", "a negative row count"))?;
         if row + rows > out.rewards.len() {
             return Err(err(
                 path,
@@ -754,61 +825,178 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
                 "more rows than the file's footer announces",
             ));
         }
-        // The observation is the features side by side: each feature's values go to its
-        // columns of every row.
+        let column = |name: &str| -> Result<(ColumnReader, bool)> {
+            let i = leaf(name)?;
+            let repeated = schema.column(i).max_rep_level() > 0;
+            let r = group
+                .get_column_reader(i)
+                .map_err(|e| err(path, name, format!("cannot open the column: {e}")))?;
+            Ok((r, repeated))
+        };
+        // Floats of one feature: (row offset within the group, records) -> the destination.
+        let floats = |name: &str,
+                      width: usize,
+                      scratch: &mut Scratch,
+                      store: &mut dyn FnMut(usize, usize, &[f32])|
+         -> Result<()> {
+            match column(name)? {
+                (ColumnReader::FloatColumnReader(mut r), repeated) => read_leaf(
+                    path,
+                    name,
+                    (rows, width, repeated),
+                    scratch,
+                    |n, s| {
+                        s.f32s.clear();
+                        r.read_records(
+                            n,
+                            Some(&mut s.def),
+                            repeated.then_some(&mut s.rep),
+                            &mut s.f32s,
+                        )
+                    },
+                    |at, n, s| {
+                        store(at, n, &s.f32s);
+                        Ok(())
+                    },
+                ),
+                (ColumnReader::DoubleColumnReader(mut r), repeated) => {
+                    let mut converted = Vec::new();
+                    read_leaf(
+                        path,
+                        name,
+                        (rows, width, repeated),
+                        scratch,
+                        |n, s| {
+                            s.f64s.clear();
+                            r.read_records(
+                                n,
+                                Some(&mut s.def),
+                                repeated.then_some(&mut s.rep),
+                                &mut s.f64s,
+                            )
+                        },
+                        |at, n, s| {
+                            converted.clear();
+                            converted.extend(s.f64s.iter().map(|&v| v as f32));
+                            store(at, n, &converted);
+                            Ok(())
+                        },
+                    )
+                }
+                _ => Err(err(
+                    path,
+                    name,
+                    "not a float column: the observation, action, reward and timestamp are \
+                     float32 or float64",
+                )),
+            }
+        };
+        // The observation: each feature's values go to its columns of every row.
         let mut offset = 0;
         for (name, &fw) in spec.obs.iter().zip(spec.widths) {
-            let values = float_values(path, name, column(path, &batch, name)?, fw)?;
             let block = &mut out.obs[row * d..(row + rows) * d];
-            if fw == d {
-                block.copy_from_slice(&values);
-            } else {
-                for (dst, src) in block.chunks_exact_mut(d).zip(values.chunks_exact(fw)) {
-                    dst[offset..offset + fw].copy_from_slice(src);
+            floats(name, fw, &mut scratch, &mut |at, n, values| {
+                let dst = &mut block[at * d..(at + n) * d];
+                if fw == d {
+                    dst.copy_from_slice(values);
+                } else {
+                    for (dst, src) in dst.chunks_exact_mut(d).zip(values.chunks_exact(fw)) {
+                        dst[offset..offset + fw].copy_from_slice(src);
+                    }
                 }
-            }
+            })?;
             offset += fw;
         }
-        let a = float_values(path, "action", column(path, &batch, "action")?, w)?;
-        put(path, "action", out.actions, row * w, &a)?;
-        if let Some(r) = spec.reward {
-            put(
-                path,
-                r,
-                out.rewards,
-                row,
-                &float_values(path, r, column(path, &batch, r)?, 1)?,
-            )?;
+        let actions = &mut out.actions[row * w..(row + rows) * w];
+        floats("action", w, &mut scratch, &mut |at, n, v| {
+            actions[at * w..(at + n) * w].copy_from_slice(v);
+        })?;
+        if let Some(name) = spec.reward {
+            let rewards = &mut out.rewards[row..row + rows];
+            floats(name, 1, &mut scratch, &mut |at, n, v| {
+                rewards[at..at + n].copy_from_slice(v);
+            })?;
         }
-        for (name, dst) in [
-            ("episode_index", &mut *out.episode_index),
-            ("frame_index", &mut *out.frame_index),
-        ] {
-            ints.clear();
-            append_ints(path, name, column(path, &batch, name)?, &mut ints)?;
-            put(path, name, dst, row, &ints)?;
-        }
-        let ts = float_values(path, "timestamp", column(path, &batch, "timestamp")?, 1)?;
-        put(path, "timestamp", out.timestamps, row, &ts)?;
-        if spec.has_done {
-            bools.clear();
-            append_bools(
-                path,
-                "next.done",
-                column(path, &batch, "next.done")?,
-                &mut bools,
-            )?;
-            put(path, "next.done", out.done, row, &bools)?;
-        }
+        let timestamps = &mut out.timestamps[row..row + rows];
+        floats("timestamp", 1, &mut scratch, &mut |at, n, v| {
+            timestamps[at..at + n].copy_from_slice(v);
+        })?;
+        let ints = |name: &str, dst: &mut [i64], scratch: &mut Scratch| -> Result<()> {
+            match column(name)? {
+                (ColumnReader::Int64ColumnReader(mut r), false) => read_leaf(
+                    path,
+                    name,
+                    (rows, 1, false),
+                    scratch,
+                    |n, s| {
+                        s.i64s.clear();
+                        r.read_records(n, Some(&mut s.def), None, &mut s.i64s)
+                    },
+                    |at, n, s| {
+                        dst[at..at + n].copy_from_slice(&s.i64s);
+                        Ok(())
+                    },
+                ),
+                (ColumnReader::Int32ColumnReader(mut r), false) => read_leaf(
+                    path,
+                    name,
+                    (rows, 1, false),
+                    scratch,
+                    |n, s| {
+                        s.i32s.clear();
+                        r.read_records(n, Some(&mut s.def), None, &mut s.i32s)
+                    },
+                    |at, n, s| {
+                        for (d, &v) in dst[at..at + n].iter_mut().zip(&s.i32s) {
+                            *d = i64::from(v);
+                        }
+                        Ok(())
+                    },
+                ),
+                _ => Err(err(path, name, "not a column of integers")),
+            }
+        };
+        ints(
+            "episode_index",
+            &mut out.episode_index[row..row + rows],
+            &mut scratch,
+        )?;
+        ints(
+            "frame_index",
+            &mut out.frame_index[row..row + rows],
+            &mut scratch,
+        )?;
         if spec.has_task_index {
-            ints.clear();
-            append_ints(
-                path,
+            ints(
                 "task_index",
-                column(path, &batch, "task_index")?,
-                &mut ints,
+                &mut out.task_index[row..row + rows],
+                &mut scratch,
             )?;
-            put(path, "task_index", out.task_index, row, &ints)?;
+        }
+        if spec.has_done {
+            let dst = &mut out.done[row..row + rows];
+            match column("next.done")? {
+                (ColumnReader::BoolColumnReader(mut r), repeated) => read_leaf(
+                    path,
+                    "next.done",
+                    (rows, 1, repeated),
+                    &mut scratch,
+                    |n, s| {
+                        s.bools.clear();
+                        r.read_records(
+                            n,
+                            Some(&mut s.def),
+                            repeated.then_some(&mut s.rep),
+                            &mut s.bools,
+                        )
+                    },
+                    |at, n, s| {
+                        dst[at..at + n].copy_from_slice(&s.bools);
+                        Ok(())
+                    },
+                )?,
+                _ => return Err(err(path, "next.done", "not a column of booleans")),
+            }
         }
         row += rows;
     }
@@ -817,7 +1005,7 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
             path,
             "parquet",
             format!(
-                "{row} rows decoded, the footer announces {} (truncated?)",
+                "{row} rows in the row groups, the footer announces {}",
                 out.rewards.len()
             ),
         ));
@@ -893,7 +1081,7 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     let mut file_rows = Vec::with_capacity(files.len());
     for path in &files {
         let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+        let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
             .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
         let rows = usize::try_from(builder.metadata().file_metadata().num_rows())
             .map_err(|_| err(path, "parquet", "a negative row count"))?;
@@ -917,19 +1105,7 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     let mut task_index = super::alloc::<i64>(root, "task_index", n)?;
     let mut done = vec![false; if has_done { n } else { 0 }];
 
-    let mut columns: Vec<&str> = obs_names.iter().map(String::as_str).collect();
-    columns.extend(["action", "episode_index", "frame_index", "timestamp"]);
-    if let Some(r) = &reward {
-        columns.push(r);
-    }
-    if has_done {
-        columns.push("next.done");
-    }
-    if has_task_index {
-        columns.push("task_index");
-    }
     let spec = Columns {
-        names: &columns,
         obs: &obs_names,
         widths: &widths,
         obs_dim,
