@@ -30,6 +30,9 @@ pub struct LoadRequest {
     pub layout: Option<LayoutKind>,
     /// The review file (default: the `<stem>.review.csv` sidecar, created by the first label).
     pub review: Option<PathBuf>,
+    /// A LeRobot dataset's observation features, in order (default: `observation.state`, then
+    /// every other 1-D float `observation.*`).
+    pub obs_features: Option<Vec<String>>,
 }
 
 impl LoadRequest {
@@ -39,6 +42,7 @@ impl LoadRequest {
             dataset: self.dataset.clone(),
             read: ReadOptions {
                 layout: self.layout,
+                obs_features: self.obs_features.clone(),
                 ..ReadOptions::default()
             },
             labels: self.labels.clone(),

@@ -124,6 +124,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             review: None,
             review_mode: false,
             layout: None,
+            obs_features: None,
             screenshot: None,
             size: None,
             focus: None,

@@ -29,6 +29,9 @@ pub struct ViewArgs {
     /// Use this observation layout instead of detecting it (TriFinger files).
     #[arg(long, value_enum)]
     pub layout: Option<super::common::LayoutArg>,
+    /// LeRobot datasets: the 1-D float features that make up the observation, in this order.
+    #[arg(long, value_delimiter = ',', value_name = "FEATURE,...")]
+    pub obs_features: Option<Vec<String>>,
     /// Render once loaded, save a PNG here and exit (works under Xvfb).
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
@@ -69,6 +72,7 @@ pub fn run(args: &ViewArgs) -> Result<ExitCode> {
             labels: args.labels.clone(),
             layout: args.layout.map(super::common::LayoutArg::kind),
             review: args.review.clone(),
+            obs_features: args.obs_features.clone(),
         }),
         screenshot: args.screenshot.clone(),
         size: args.size,
