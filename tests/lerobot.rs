@@ -628,3 +628,22 @@ fn without_a_reward_the_filter_seeds_from_review_labels() {
     assert_eq!(episodes[2]["selected"], true);
     assert_eq!(episodes[1]["selected"], false);
 }
+
+#[test]
+fn generic_data_is_never_written_in_a_trifinger_format() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.zarr");
+    let run = common::sift(&[
+        "convert",
+        generic().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("generic/lerobot") && stderr.contains("lerobot"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

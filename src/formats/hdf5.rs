@@ -145,6 +145,14 @@ const RRC22_CHUNK_ROWS: usize = 4096;
 pub fn write_rrc22(ds: &crate::Dataset, target: &Path, overwrite: super::Overwrite) -> Result<()> {
     use crate::dataset::{Layout, LayoutKind};
     let from = ds.layout();
+    if !from.is_trifinger() {
+        return Err(crate::error::SiftError::Layout {
+            path: target.to_path_buf(),
+            message: "RRC22 files hold TriFinger observations; write data of other robots with \
+                      `sift export --format lerobot`"
+                .into(),
+        });
+    }
     let to = Layout::new(from.task, LayoutKind::Rrc22);
     let d = to.obs_dim();
     let n = ds.n_transitions();

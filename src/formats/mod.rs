@@ -584,6 +584,23 @@ pub fn nonempty_ends(source: &dyn RowSource, target: &Path) -> Result<Vec<i64>> 
 /// (chunks done, chunks in all); an `Err` (for example [`SiftError::Cancelled`]) stops the write.
 pub type ProgressFn<'a> = &'a (dyn Fn(usize, usize) -> Result<()> + Sync);
 
+/// The TriFinger formats hold TriFinger observations: a generic layout written there could not be
+/// read back (its width matches no task).
+fn refuse_generic(layout: &Layout, target: &Path) -> Result<()> {
+    if layout.is_trifinger() {
+        return Ok(());
+    }
+    Err(SiftError::Layout {
+        path: target.to_path_buf(),
+        message: format!(
+            "the v1, Zarr and RRC22 formats hold TriFinger observations; this data's layout is \
+             {} ({} columns): write it with `sift export --format lerobot` or npz",
+            layout.name(),
+            layout.obs_dim()
+        ),
+    })
+}
+
 /// Writes any row source in the v1 format (Zarr v2 in LMDB), atomically.
 ///
 /// The arrays, dtypes and chunking follow the official files: `observations` (n, d) and
@@ -596,6 +613,7 @@ pub fn write_v1(
     overwrite: Overwrite,
     progress: ProgressFn<'_>,
 ) -> Result<()> {
+    refuse_generic(source.layout(), target)?;
     let n = source.n_rows();
     let d = source.layout().obs_dim();
     let ends = source.episode_ends();
@@ -623,6 +641,7 @@ pub fn write_zarr_dir(
     overwrite: Overwrite,
     progress: ProgressFn<'_>,
 ) -> Result<()> {
+    refuse_generic(source.layout(), target)?;
     atomic::write_dir(target, overwrite, |tmp| {
         let store = zarrs::filesystem::FilesystemStore::new(tmp).map_err(|e| SiftError::Write {
             path: target.to_path_buf(),
