@@ -310,6 +310,19 @@ fn an_export_of_a_lerobot_subset_reads_back_equal_and_as_the_official_library_re
             ds.lerobot().unwrap().episodes[k].tasks
         );
     }
+    // The rewritten data file has the source's column types (fixed-size lists stay fixed-size).
+    let types = |root: &Path| {
+        let file = std::fs::File::open(root.join("data/chunk-000/file-000.parquet")).unwrap();
+        let b =
+            parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).unwrap();
+        let schema = b.schema().clone();
+        schema
+            .fields()
+            .iter()
+            .map(|f| (f.name().clone(), f.data_type().clone()))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(types(&generic()), types(&out));
     // The video file is copied byte for byte, not re-encoded.
     let video = "videos/observation.images.top/chunk-000/file-000.mp4";
     assert_eq!(

@@ -416,10 +416,31 @@ fn from_lerobot(
     for (out_n, &f) in files.iter().enumerate() {
         let src = meta.root.join(&meta.data_files[f]);
         let (rel, chunk, file) = chunk_file("data", out_n, "parquet");
-        let reader = File::open(&src).map_err(|e| SiftError::io(&src, "opening", e))?;
-        let builder =
-            ParquetRecordBatchReaderBuilder::try_new_with_options(reader, reader_options())
+        let open = || File::open(&src).map_err(|e| SiftError::io(&src, "opening", e));
+        // The footer's schema says "list" where the source wrote fixed-size lists; info.json's
+        // shapes restore them, so the rewritten file has the source's types.
+        let probe =
+            ParquetRecordBatchReaderBuilder::try_new_with_options(open()?, reader_options())
                 .map_err(|e| err(&src, "parquet", e.to_string()))?;
+        // The footer's other key-value metadata (the `huggingface` features) travels along.
+        let kept_metadata: HashMap<String, String> = probe
+            .metadata()
+            .file_metadata()
+            .key_value_metadata()
+            .map(|kv| {
+                kv.iter()
+                    .filter(|e| e.key != "ARROW:schema")
+                    .filter_map(|e| e.value.clone().map(|v| (e.key.clone(), v)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let inferred = probe.schema().as_ref().clone().with_metadata(kept_metadata);
+        let hinted = fixed_size_lists(&inferred, &meta.info);
+        let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(
+            open()?,
+            reader_options().with_schema(hinted),
+        )
+        .map_err(|e| err(&src, "parquet", e.to_string()))?;
         let schema = builder.schema().clone();
         let ep_col = schema
             .index_of("episode_index")
@@ -511,6 +532,32 @@ fn from_lerobot(
     write_json_file(tmp, "meta/info.json", &info)?;
     write_json_file(tmp, "meta/stats.json", &stats)?;
     Ok(())
+}
+
+/// `schema` with every list column that info.json gives a fixed shape `[n]` (n > 1) read as a
+/// fixed-size list of n, as LeRobot's writer stores the 1-D features.
+fn fixed_size_lists(schema: &Schema, info: &Value) -> Arc<Schema> {
+    let fields: Vec<Field> = schema
+        .fields()
+        .iter()
+        .map(|f| {
+            let shape = info["features"][f.name()]["shape"].as_array();
+            let n = match shape.map(Vec::as_slice) {
+                Some([n]) => n.as_u64().unwrap_or(0),
+                _ => 0,
+            };
+            match f.data_type() {
+                DataType::List(child) | DataType::LargeList(child) if n > 1 => Field::new(
+                    f.name(),
+                    DataType::FixedSizeList(child.clone(), n as i32),
+                    f.is_nullable(),
+                )
+                .with_metadata(f.metadata().clone()),
+                _ => f.as_ref().clone(),
+            }
+        })
+        .collect();
+    Arc::new(Schema::new_with_metadata(fields, schema.metadata().clone()))
 }
 
 /// `values` as an array of `like`'s type (int32 sources stay int32).
