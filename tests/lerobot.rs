@@ -150,6 +150,24 @@ fn selection(dir: &Path, n: usize, selected: &[usize]) -> PathBuf {
     path
 }
 
+/// `sift export SRC --result SEL --format lerobot [--augment] --out OUT`.
+fn export_lerobot(src: &Path, sel: &Path, out: &Path, augment: bool) -> std::process::Output {
+    let mut args = vec![
+        "export",
+        src.to_str().unwrap(),
+        "--result",
+        sel.to_str().unwrap(),
+        "--format",
+        "lerobot",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if augment {
+        args.push("--augment");
+    }
+    common::sift(&args)
+}
+
 /// Sums, first and last rows of every loaded column of each episode, as the official dump
 /// writes them, compared with the official library's reading.
 fn assert_matches_official(ds: &Dataset, official: &Value) {
@@ -279,16 +297,12 @@ fn an_export_of_a_lerobot_subset_reads_back_equal_and_as_the_official_library_re
     let dir = tempfile::tempdir().unwrap();
     let sel = selection(dir.path(), 5, &[1, 3]);
     let out = dir.path().join("subset");
-    common::sift_ok(&[
-        "export",
-        generic().to_str().unwrap(),
-        "--result",
-        sel.to_str().unwrap(),
-        "--format",
-        "lerobot",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = export_lerobot(&generic(), &sel, &out, false);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let src = read(&generic());
     let ds = read(&out);
     assert_eq!(ds.n_episodes(), 2);
@@ -368,16 +382,12 @@ fn trifinger_data_exports_as_lerobot_and_reads_back_with_its_trifinger_layout() 
     let dir = tempfile::tempdir().unwrap();
     let sel = selection(dir.path(), 40, &[0, 5, 9]);
     let out = dir.path().join("push-lerobot");
-    common::sift_ok(&[
-        "export",
-        common::sample().to_str().unwrap(),
-        "--result",
-        sel.to_str().unwrap(),
-        "--format",
-        "lerobot",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = export_lerobot(&common::sample(), &sel, &out, false);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let src = read(&common::sample());
     let ds = read(&out);
     assert_eq!(ds.layout().name(), "push/v1");
@@ -406,34 +416,19 @@ fn augmented_trifinger_data_exports_as_lerobot_x3() {
     let dir = tempfile::tempdir().unwrap();
     let sel = selection(dir.path(), 40, &[2, 3]);
     let out = dir.path().join("x3");
-    common::sift_ok(&[
-        "export",
-        common::sample().to_str().unwrap(),
-        "--result",
-        sel.to_str().unwrap(),
-        "--format",
-        "lerobot",
-        "--augment",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = export_lerobot(&common::sample(), &sel, &out, true);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let ds = read(&out);
     assert_eq!(ds.n_episodes(), 6);
     assert!(sift::dataset::checks::run_checks(&ds).ok());
     // Augmenting a generic dataset is refused, and leaves nothing behind.
     let sel = selection(dir.path(), 5, &[0]);
     let refused = dir.path().join("refused");
-    let run = common::sift(&[
-        "export",
-        generic().to_str().unwrap(),
-        "--result",
-        sel.to_str().unwrap(),
-        "--format",
-        "lerobot",
-        "--augment",
-        "--out",
-        refused.to_str().unwrap(),
-    ]);
+    let run = export_lerobot(&generic(), &sel, &refused, true);
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("symmetry"), "{stderr}");
@@ -566,16 +561,12 @@ fn the_cli_inspects_validates_and_filters_a_lerobot_folder() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("generic");
     let sel = selection(dir.path(), 40, &(0..40).collect::<Vec<_>>());
-    common::sift_ok(&[
-        "export",
-        common::sample().to_str().unwrap(),
-        "--result",
-        sel.to_str().unwrap(),
-        "--format",
-        "lerobot",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let run = export_lerobot(&common::sample(), &sel, &out, false);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     edit_info(&out, |i| i["robot_type"] = "other_arm".into());
     assert_eq!(read(&out).layout().name(), "generic/lerobot");
     let result = dir.path().join("r.json");

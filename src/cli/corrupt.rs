@@ -126,6 +126,19 @@ impl Target {
     }
 }
 
+/// Exports every episode of `ds` to `path` in `format`.
+fn export_all(ds: &Dataset, format: sift::export::ExportFormat, path: &Path) -> Result<()> {
+    let request = sift::export::ExportRequest {
+        episodes: (0..ds.n_episodes()).collect(),
+        augment: false,
+        format,
+        overwrite: Overwrite::Refuse,
+        labels: None,
+    };
+    sift::export::export(ds, &request, path, &|_, _| Ok(()))?;
+    Ok(())
+}
+
 /// Writes the bases into `dir`.
 fn write_bases(ds: &Dataset, dir: &Path, targets: &[Target]) -> Result<()> {
     let options = WriteOptions {
@@ -140,25 +153,9 @@ fn write_bases(ds: &Dataset, dir: &Path, targets: &[Target]) -> Result<()> {
             Target::V1 => formats::write_v1(ds, &path, &options, Overwrite::Refuse, &none)?,
             Target::Zarr => formats::write_zarr_dir(ds, &path, &options, Overwrite::Refuse, &none)?,
             Target::Hdf5 => formats::hdf5::write_rrc22(ds, &path, Overwrite::Refuse)?,
-            Target::Mcap => {
-                let request = sift::export::ExportRequest {
-                    episodes: (0..ds.n_episodes()).collect(),
-                    augment: false,
-                    format: sift::export::ExportFormat::Mcap,
-                    overwrite: Overwrite::Refuse,
-                    labels: None,
-                };
-                sift::export::export(ds, &request, &path, &|_, _| Ok(()))?;
-            }
+            Target::Mcap => export_all(ds, sift::export::ExportFormat::Mcap, &path)?,
             Target::LeRobot => {
-                let request = sift::export::ExportRequest {
-                    episodes: (0..ds.n_episodes()).collect(),
-                    augment: false,
-                    format: sift::export::ExportFormat::LeRobot,
-                    overwrite: Overwrite::Refuse,
-                    labels: None,
-                };
-                sift::export::export(ds, &request, &path, &|_, _| Ok(()))?;
+                export_all(ds, sift::export::ExportFormat::LeRobot, &path)?;
                 // Another robot's data: the generic layout, whose checks are LeRobot's own.
                 let info = path.join(formats::lerobot::INFO_FILE);
                 let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&info)?)?;

@@ -95,8 +95,6 @@ pub struct Dataset {
     /// The LeRobot metadata of data read from a LeRobot folder (shared: subsets and clones
     /// keep pointing at the source's).
     lerobot: Option<std::sync::Arc<lerobot::LeRobotMeta>>,
-    /// Whether `rewards` came from the source (false: the source has none and they are zero).
-    has_reward: bool,
 }
 
 /// Builds the episode table from `episode_ends` (index of each episode's last step).
@@ -233,13 +231,11 @@ impl Dataset {
             origin,
             provenance: None,
             lerobot: None,
-            has_reward: true,
         })
     }
 
     /// Attaches the LeRobot metadata of the folder the data was read from.
     pub fn with_lerobot(mut self, meta: lerobot::LeRobotMeta) -> Self {
-        self.has_reward = meta.reward_feature.is_some();
         self.lerobot = Some(std::sync::Arc::new(meta));
         self
     }
@@ -252,7 +248,9 @@ impl Dataset {
     /// Whether the rewards are the source's (false where the source has no reward and every
     /// reward reads as 0: the filter then seeds from review labels).
     pub fn has_reward(&self) -> bool {
-        self.has_reward
+        self.lerobot
+            .as_ref()
+            .is_none_or(|m| m.reward_feature.is_some())
     }
 
     /// Attaches per-episode provenance (one entry per episode).

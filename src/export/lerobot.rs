@@ -313,6 +313,43 @@ fn stats_column(values: &[Vec<f64>], integer: bool) -> ArrayRef {
     }
 }
 
+/// The `stats/<feature>/<stat>` columns of one feature over the episodes, in LeRobot's order
+/// (min, max, mean, std, count, then the quantiles).
+fn stats_columns(feature: &str, per_episode: &[Stats]) -> Vec<(String, ArrayRef)> {
+    let col = |f: &dyn Fn(&Stats) -> Vec<f64>| per_episode.iter().map(f).collect::<Vec<_>>();
+    let mut out = vec![
+        (
+            "min".to_string(),
+            stats_column(&col(&|s| s.min.clone()), false),
+        ),
+        (
+            "max".to_string(),
+            stats_column(&col(&|s| s.max.clone()), false),
+        ),
+        (
+            "mean".to_string(),
+            stats_column(&col(&|s| s.mean.clone()), false),
+        ),
+        (
+            "std".to_string(),
+            stats_column(&col(&|s| s.std.clone()), false),
+        ),
+        (
+            "count".to_string(),
+            stats_column(&col(&|s| vec![s.count as f64]), true),
+        ),
+    ];
+    for (k, (q, _)) in QUANTILES.iter().enumerate() {
+        out.push((
+            q.to_string(),
+            stats_column(&col(&|s| s.quantiles[k].clone()), false),
+        ));
+    }
+    out.into_iter()
+        .map(|(stat, c)| (format!("stats/{feature}/{stat}"), c))
+        .collect()
+}
+
 /// The schema metadata pandas writes for a frame indexed by strings (what `load_tasks` reads
 /// back as the index).
 fn tasks_pandas_metadata() -> String {
@@ -728,33 +765,7 @@ fn episodes_meta(
                 index_stats(first, lens[k], constant)
             })
             .collect();
-        let col = |f: &dyn Fn(&Stats) -> Vec<f64>| stats.iter().map(f).collect::<Vec<_>>();
-        replace.insert(
-            format!("stats/{feature}/min"),
-            stats_column(&col(&|s| s.min.clone()), false),
-        );
-        replace.insert(
-            format!("stats/{feature}/max"),
-            stats_column(&col(&|s| s.max.clone()), false),
-        );
-        replace.insert(
-            format!("stats/{feature}/mean"),
-            stats_column(&col(&|s| s.mean.clone()), false),
-        );
-        replace.insert(
-            format!("stats/{feature}/std"),
-            stats_column(&col(&|s| s.std.clone()), false),
-        );
-        replace.insert(
-            format!("stats/{feature}/count"),
-            stats_column(&col(&|s| vec![s.count as f64]), true),
-        );
-        for (k, (q, _)) in QUANTILES.iter().enumerate() {
-            replace.insert(
-                format!("stats/{feature}/{q}"),
-                stats_column(&col(&|s| s.quantiles[k].clone()), false),
-            );
-        }
+        replace.extend(stats_columns(feature, &stats));
     }
     let mut fields: Vec<Field> = Vec::new();
     let mut out: Vec<ArrayRef> = Vec::new();
@@ -889,11 +900,19 @@ fn from_arrays(
     ];
     let mut stats: Vec<Vec<Stats>> = vec![Vec::with_capacity(ends.len()); names.len()];
     let mut place = Vec::with_capacity(ends.len());
-    let (mut obs, mut act, mut rew, mut to) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut batches: Vec<RecordBatch> = Vec::new();
     let mut file_bytes = 0usize;
     let mut file_n = 0usize;
     let mut done_rows = 0usize;
+    let list = |values: Vec<f32>, width: usize| -> Result<ArrayRef> {
+        let field = Arc::new(Field::new("element", DataType::Float32, true));
+        let values = Arc::new(Float32Array::from(values));
+        Ok(Arc::new(
+            FixedSizeListArray::try_new(field, width as i32, values, None)
+                .map_err(|e| write_error(tmp, e))?,
+        ))
+    };
+    let f64s = |v: &[f32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<_>>();
     for (e, (&start, &end)) in starts.iter().zip(&ends).enumerate() {
         let len = end as usize + 1 - start;
         if file_bytes > 0 && file_bytes + len * row_bytes > DATA_FILE_BYTES {
@@ -903,35 +922,29 @@ fn from_arrays(
             file_bytes = 0;
             file_n += 1;
         }
-        obs.resize(len * d, 0.0);
-        act.resize(len * w, 0.0);
-        rew.resize(len, 0.0);
-        to.resize(len, false);
+        // One episode's buffers, moved into its batch once its statistics are taken.
+        let (mut obs, mut act, mut rew) = (vec![0.0; len * d], vec![0.0; len * w], vec![0.0; len]);
         source.fill_obs(start, &mut obs);
         source.fill_actions(start, &mut act);
         source.fill_rewards(start, &mut rew);
-        let obs_array = FixedSizeListArray::try_new(
-            Arc::new(Field::new("element", DataType::Float32, true)),
-            d as i32,
-            Arc::new(Float32Array::from(obs.clone())),
-            None,
-        )
-        .map_err(|e| write_error(tmp, e))?;
-        let act_array = FixedSizeListArray::try_new(
-            Arc::new(Field::new("element", DataType::Float32, true)),
-            w as i32,
-            Arc::new(Float32Array::from(act.clone())),
-            None,
-        )
-        .map_err(|e| write_error(tmp, e))?;
         let timestamps: Vec<f32> = (0..len).map(|k| (k as f64 / fps) as f32).collect();
         let done: Vec<bool> = (0..len).map(|k| k + 1 == len).collect();
+        stats[0].push(stats_of(&f64s(&obs), d));
+        stats[1].push(stats_of(&f64s(&act), w));
+        stats[2].push(stats_of(&f64s(&rew), 1));
+        let done_f64: Vec<f64> = done.iter().map(|&b| f64::from(u8::from(b))).collect();
+        stats[3].push(stats_of(&done_f64, 1));
+        stats[4].push(stats_of(&f64s(&timestamps), 1));
+        stats[5].push(index_stats(0, len, false));
+        stats[6].push(index_stats(e as i64, len, true));
+        stats[7].push(index_stats(start as i64, len, false));
+        stats[8].push(index_stats(0, len, true));
         let columns: Vec<ArrayRef> = vec![
-            Arc::new(obs_array),
-            Arc::new(act_array),
-            Arc::new(Float32Array::from(rew.clone())),
-            Arc::new(BooleanArray::from(done.clone())),
-            Arc::new(Float32Array::from(timestamps.clone())),
+            list(obs, d)?,
+            list(act, w)?,
+            Arc::new(Float32Array::from(rew)),
+            Arc::new(BooleanArray::from(done)),
+            Arc::new(Float32Array::from(timestamps)),
             Arc::new(Int64Array::from_iter_values(0..len as i64)),
             Arc::new(Int64Array::from(vec![e as i64; len])),
             Arc::new(Int64Array::from_iter_values(
@@ -944,19 +957,6 @@ fn from_arrays(
         file_bytes += len * row_bytes;
         let (_, chunk, file) = chunk_file("data", file_n, "parquet");
         place.push((chunk, file));
-        let f64s = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
-        stats[0].push(stats_of(&f64s(&obs), d));
-        stats[1].push(stats_of(&f64s(&act), w));
-        stats[2].push(stats_of(&f64s(&rew), 1));
-        stats[3].push(stats_of(
-            &done.iter().map(|&b| b as u8 as f64).collect::<Vec<_>>(),
-            1,
-        ));
-        stats[4].push(stats_of(&f64s(&timestamps), 1));
-        stats[5].push(index_stats(0, len, false));
-        stats[6].push(index_stats(e as i64, len, true));
-        stats[7].push(index_stats(start as i64, len, false));
-        stats[8].push(index_stats(0, len, true));
         done_rows += len;
         progress(done_rows, n)?;
     }
@@ -1003,23 +1003,9 @@ fn from_arrays(
         Arc::new(Int64Array::from_iter_values(ends.iter().map(|&e| e + 1))),
     ];
     for (name, per_episode) in names.iter().zip(&stats) {
-        let col = |f: &dyn Fn(&Stats) -> Vec<f64>| per_episode.iter().map(f).collect::<Vec<_>>();
-        let mut add = |stat: &str, values: Vec<Vec<f64>>, integer: bool| {
-            let c = stats_column(&values, integer);
-            fields.push(Field::new(
-                format!("stats/{name}/{stat}"),
-                c.data_type().clone(),
-                true,
-            ));
+        for (name, c) in stats_columns(name, per_episode) {
+            fields.push(Field::new(name, c.data_type().clone(), true));
             columns.push(c);
-        };
-        add("min", col(&|s| s.min.clone()), false);
-        add("max", col(&|s| s.max.clone()), false);
-        add("mean", col(&|s| s.mean.clone()), false);
-        add("std", col(&|s| s.std.clone()), false);
-        add("count", col(&|s| vec![s.count as f64]), true);
-        for (k, (q, _)) in QUANTILES.iter().enumerate() {
-            add(q, col(&|s| s.quantiles[k].clone()), false);
         }
     }
     fields.push(Field::new(

@@ -308,18 +308,6 @@ fn open_parquet(
         .map_err(|e| err(path, "parquet", e.to_string()))
 }
 
-/// Appends the values of a 1-D float column (`width` per row) to `out`.
-fn append_floats(
-    path: &Path,
-    name: &str,
-    col: &ArrayRef,
-    width: usize,
-    out: &mut Vec<f32>,
-) -> Result<()> {
-    out.extend_from_slice(&float_values(path, name, col, width)?);
-    Ok(())
-}
-
 /// The values of a 1-D float column (`width` per row), row-major: borrowed from the decoded
 /// buffer for float32, converted for float64.
 fn float_values<'a>(
@@ -624,15 +612,17 @@ pub fn read_episode_rows(root: &Path, video_keys: &[String]) -> Result<Vec<Episo
                     &mut file,
                 )?;
                 for (part, out) in [("from_timestamp", &mut from), ("to_timestamp", &mut to)] {
-                    let mut v = Vec::new();
-                    append_floats(path, &c(part), column(path, &batch, &c(part))?, 1, &mut v)?;
-                    // f32 holds a timestamp to 1 us over an hour; the file stores f64, read again
-                    // exactly where it is f64.
+                    // LeRobot stores the segment times as f64: kept exact, not through f32.
                     let col = column(path, &batch, &c(part))?;
-                    if let DataType::Float64 = col.data_type() {
-                        out.extend_from_slice(col.as_primitive::<Float64Type>().values());
-                    } else {
-                        out.extend(v.iter().map(|&x| x as f64));
+                    match col.data_type() {
+                        DataType::Float64 if col.null_count() == 0 => {
+                            out.extend_from_slice(col.as_primitive::<Float64Type>().values());
+                        }
+                        _ => out.extend(
+                            float_values(path, &c(part), col, 1)?
+                                .iter()
+                                .map(|&x| f64::from(x)),
+                        ),
                     }
                 }
                 for (i, segs) in videos.iter_mut().enumerate() {
