@@ -651,3 +651,25 @@ fn generic_data_is_never_written_in_a_trifinger_format() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn rrc22_data_exported_as_lerobot_reads_back_in_its_field_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let hdf5 = dir.path().join("sample.hdf5");
+    let sample = read(&common::sample());
+    sift::formats::hdf5::write_rrc22(&sample, &hdf5, sift::formats::Overwrite::Refuse).unwrap();
+    let sel = selection(dir.path(), 40, &[0, 1]);
+    let out = dir.path().join("rrc22-lerobot");
+    let run = export_lerobot(&hdf5, &sel, &out, false);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let ds = read(&out);
+    assert_eq!(ds.layout().name(), "push/rrc22");
+    let report = sift::dataset::checks::run_checks(&ds);
+    assert!(report.ok(), "{report:?}");
+    let src = read(&hdf5);
+    assert_eq!(ds.obs_row(0), src.obs_row(0));
+}

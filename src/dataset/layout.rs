@@ -271,6 +271,21 @@ pub struct Feature {
     pub component_names: Vec<String>,
 }
 
+/// One name per column of `features`: the source's component names where it gave them, else
+/// `<feature>.<i>` (what a LeRobot export writes as `names`, and what the reader matches a
+/// TriFinger field order by).
+pub fn component_names(features: &[Feature]) -> Vec<String> {
+    features
+        .iter()
+        .flat_map(|f| {
+            (0..f.range.len()).map(move |i| match f.component_names.get(i) {
+                Some(name) => name.clone(),
+                None => format!("{}.{i}", f.name),
+            })
+        })
+        .collect()
+}
+
 /// Per-column bounds of a generic layout, from the data or its statistics.
 #[derive(Debug, Clone, PartialEq)]
 struct GenericSpace {

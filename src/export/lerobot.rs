@@ -845,19 +845,8 @@ fn from_arrays(
     let n = source.n_rows();
     let ends = source.episode_ends();
     let fps = ds.lerobot().map_or(TRIFINGER_FPS, |m| m.fps);
-    let component_names = |features: &[crate::dataset::Feature]| -> Vec<String> {
-        features
-            .iter()
-            .flat_map(|f| {
-                (0..f.range.len()).map(move |i| match f.component_names.get(i) {
-                    Some(name) => name.clone(),
-                    None => format!("{}.{i}", f.name),
-                })
-            })
-            .collect()
-    };
-    let obs_names = component_names(layout.features());
-    let action_names = component_names(layout.action_features());
+    let obs_names = crate::dataset::layout::component_names(layout.features());
+    let action_names = crate::dataset::layout::component_names(layout.action_features());
     let list_field = |name: &str, width: usize| {
         Field::new(
             name,

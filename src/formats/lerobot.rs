@@ -670,6 +670,12 @@ fn trifinger_layout(info: &Info, obs: &[String]) -> Option<Layout> {
         return None;
     }
     let task = Layout::task_for_obs_dim(state.width())?;
+    // The field order follows the names Sift wrote (an RRC22 source keeps its order); without
+    // names, the v1 order.
+    let rrc22 = Layout::new(task, LayoutKind::Rrc22);
+    if state.names == crate::dataset::layout::component_names(rrc22.features()) {
+        return Some(rrc22);
+    }
     Some(Layout::new(task, LayoutKind::V1))
 }
 
