@@ -673,3 +673,213 @@ fn rrc22_data_exported_as_lerobot_reads_back_in_its_field_order() {
     let src = read(&hdf5);
     assert_eq!(ds.obs_row(0), src.obs_row(0));
 }
+
+/// The sample's first ten episodes as LeRobot, with an out-of-bounds value in episode 1, an
+/// infinity in episode 3 and a NaN in episode 7 of the observations; returns the folder, the
+/// rows and columns of the three values.
+fn trifinger_with_bad_values(dir: &Path) -> (PathBuf, [(usize, usize); 3]) {
+    let src = read(&common::sample());
+    let (_, high) = src.layout().obs_bounds();
+    let d = src.obs_dim();
+    let at = |episode: usize, t: usize| src.episodes()[episode].start + t;
+    let bad = [(at(1, 4), 30), (at(3, 2), 5), (at(7, 0), 60)];
+    let mut obs = src.observations().to_vec();
+    obs[bad[0].0 * d + bad[0].1] = high[bad[0].1] + 1000.0;
+    obs[bad[1].0 * d + bad[1].1] = f32::INFINITY;
+    obs[bad[2].0 * d + bad[2].1] = f32::NAN;
+    let ds = Dataset::new(
+        src.layout().clone(),
+        obs,
+        src.actions().to_vec(),
+        src.rewards().to_vec(),
+        src.timeouts().to_vec(),
+        src.episodes().to_vec(),
+        src.origin().clone(),
+    )
+    .unwrap();
+    let out = dir.join("bad-values");
+    let episodes: Vec<usize> = (0..10).collect();
+    sift::export::lerobot::write_lerobot(
+        &ds,
+        &ds,
+        &episodes,
+        false,
+        &out,
+        formats::Overwrite::Refuse,
+        &|_, _| Ok(()),
+    )
+    .unwrap();
+    (out, bad)
+}
+
+/// The finiteness check and the clip run as the rows are decoded (a full load) or on the rows
+/// kept (a partial load): either way the first bad value is named with its row, column and
+/// unclipped value, values outside the range never fail a partial load, and the clip moves
+/// exactly the out-of-bounds values.
+#[test]
+fn non_finite_values_are_named_and_out_of_bounds_values_clipped_in_full_and_partial_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, bad) = trifinger_with_bad_values(dir.path());
+    let layout = read(&common::sample()).layout().clone();
+    let (low, high) = layout.obs_bounds();
+    let options = |episodes: Option<std::ops::Range<usize>>| ReadOptions {
+        episodes,
+        ..ReadOptions::default()
+    };
+    let expect_non_finite = |result: sift::error::Result<Dataset>, (row, col): (usize, usize)| {
+        match result {
+            Err(sift::error::SiftError::NonFinite {
+                row: r,
+                col: c,
+                value,
+                field,
+                ..
+            }) => {
+                assert_eq!((r, c), (row, col));
+                // The TriFinger layout's field that holds the column.
+                let name = &layout
+                    .features()
+                    .iter()
+                    .find(|f| f.range.contains(&col))
+                    .unwrap()
+                    .name;
+                assert_eq!(field, format!(" ({name})"));
+                value
+            }
+            other => panic!("expected a NonFinite error, got {:?}", other.map(|_| ())),
+        }
+    };
+    // Full load: the infinity comes first and is reported as infinity, not as its bound.
+    let value = expect_non_finite(formats::read(&path, &options(None)), bad[1]);
+    assert_eq!(value, f32::INFINITY);
+    // A partial load fails only on the values it keeps, counting rows in the whole dataset.
+    let value = expect_non_finite(formats::read(&path, &options(Some(5..9))), bad[2]);
+    assert!(value.is_nan());
+    let src = read(&common::sample());
+    let d = src.obs_dim();
+    for episodes in [None, Some(0..3)] {
+        let ds = formats::read(
+            &path,
+            &ReadOptions {
+                episodes: episodes.clone(),
+                allow_non_finite: episodes.is_none(),
+                ..ReadOptions::default()
+            },
+        )
+        .unwrap();
+        let first = ds.origin().first_row;
+        let (row, col) = bad[0];
+        assert_eq!(ds.obs_row(row - first)[col], high[col], "{episodes:?}");
+        // Every other value is the source's, which lies within the bounds.
+        for (i, (&a, &b)) in ds
+            .observations()
+            .iter()
+            .zip(&src.observations()[first * d..])
+            .enumerate()
+        {
+            let (r, c) = (first + i / d, i % d);
+            if bad.contains(&(r, c)) {
+                continue;
+            }
+            assert_eq!(a, b, "row {r} col {c}");
+        }
+        if episodes.is_none() {
+            let (row, col) = bad[1];
+            assert_eq!(
+                ds.obs_row(row)[col],
+                high[col],
+                "the clip bounds an infinity"
+            );
+            assert!(ds.obs_row(bad[2].0)[bad[2].1].is_nan(), "a NaN stays NaN");
+        }
+        assert!(
+            ds.observations()
+                .iter()
+                .zip(low.iter().cycle())
+                .all(|(v, lo)| v.is_nan() || v >= lo)
+        );
+    }
+    // Without the clip the out-of-bounds value is kept.
+    let ds = formats::read(
+        &path,
+        &ReadOptions {
+            clip: false,
+            episodes: Some(0..3),
+            ..ReadOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(ds.obs_row(bad[0].0)[bad[0].1], high[bad[0].1] + 1000.0);
+}
+
+/// A generic layout's bounds are each column's minimum and maximum over the rows loaded.
+#[test]
+fn a_generic_layouts_bounds_are_the_loaded_rows_minimum_and_maximum() {
+    for episodes in [None, Some(1..3)] {
+        let ds = formats::read(
+            &generic(),
+            &ReadOptions {
+                episodes: episodes.clone(),
+                ..ReadOptions::default()
+            },
+        )
+        .unwrap();
+        let bounds = |values: &[f32], width: usize| {
+            let mut low = vec![f32::INFINITY; width];
+            let mut high = vec![f32::NEG_INFINITY; width];
+            for row in values.chunks_exact(width) {
+                for (c, &v) in row.iter().enumerate() {
+                    low[c] = low[c].min(v);
+                    high[c] = high[c].max(v);
+                }
+            }
+            (low, high)
+        };
+        assert_eq!(
+            ds.layout().obs_bounds(),
+            bounds(ds.observations(), ds.obs_dim()),
+            "{episodes:?}"
+        );
+        assert_eq!(
+            ds.layout().action_bounds(),
+            bounds(ds.actions(), ds.action_dim()),
+            "{episodes:?}"
+        );
+    }
+}
+
+/// A footer whose column chunk has a negative length (case 8476 of the corruption campaign's
+/// seed 2: bit flips in `meta/tasks.parquet`) is refused by name; the parquet crate asserts on
+/// it, so it once panicked.
+#[test]
+fn a_footer_with_a_column_chunk_outside_the_file_is_refused_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("case");
+    let run = common::sift(&[
+        "bench",
+        "corrupt",
+        "--seed",
+        "2",
+        "--formats",
+        "lerobot",
+        "--replay",
+        "8476",
+        case.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let root = case.join("case-8476/base-lerobot");
+    match formats::read(&root, &ReadOptions::default()) {
+        Err(e) => {
+            let e = e.to_string();
+            assert!(
+                e.contains("meta/tasks.parquet") && e.contains("outside the file"),
+                "{e}"
+            );
+        }
+        Ok(_) => panic!("the damaged tasks table read"),
+    }
+}

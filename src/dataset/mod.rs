@@ -362,13 +362,34 @@ pub fn clip_rows(layout: &Layout, obs: &mut [f32]) {
     use rayon::prelude::*;
     let (low, high) = layout.obs_bounds();
     let d = layout.obs_dim();
-    obs.par_chunks_mut(d * 1024).for_each(|block| {
-        for row in block.chunks_exact_mut(d) {
-            for ((v, lo), hi) in row.iter_mut().zip(&low).zip(&high) {
-                *v = v.clamp(*lo, *hi);
-            }
+    obs.par_chunks_mut(d * 1024)
+        .for_each(|block| clamp_rows(block, &low, &high));
+}
+
+/// Clamps each row of `values` (rows `low.len()` wide) to `low..=high` column by column; NaN
+/// stays NaN. Written as compare-and-select so that it vectorises (`f32::clamp` checks its
+/// bounds on every call).
+pub fn clamp_rows(values: &mut [f32], low: &[f32], high: &[f32]) {
+    for row in values.chunks_exact_mut(low.len().max(1)) {
+        for ((v, &lo), &hi) in row.iter_mut().zip(low).zip(high) {
+            let x = *v;
+            *v = if x < lo {
+                lo
+            } else if x > hi {
+                hi
+            } else {
+                x
+            };
         }
-    });
+    }
+}
+
+/// Whether `values` holds a NaN or an infinity (no early exit: the whole slice is scanned
+/// branch-free, which vectorises; callers pass cache-sized pieces).
+pub fn any_non_finite(values: &[f32]) -> bool {
+    values
+        .chunks(64)
+        .any(|c| c.iter().fold(false, |bad, v| bad | !v.is_finite()))
 }
 
 /// Finds the first NaN or infinity in row-major data, as (row, column, value).
@@ -466,6 +487,39 @@ pub(crate) mod testutil {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The vectorisable clamp is `f32::clamp`, NaN included, column by column.
+        #[test]
+        fn clamp_rows_is_f32_clamp(
+            values in proptest::collection::vec(
+                prop_oneof![
+                    8 => -10.0f32..10.0,
+                    1 => Just(f32::NAN),
+                    1 => Just(f32::INFINITY),
+                    1 => Just(f32::NEG_INFINITY),
+                ],
+                0..60,
+            ),
+            bounds in proptest::collection::vec((-5.0f32..0.0, 0.0f32..5.0), 1..7),
+        ) {
+            let (low, high): (Vec<f32>, Vec<f32>) = bounds.into_iter().unzip();
+            let mut clamped = values.clone();
+            clamp_rows(&mut clamped, &low, &high);
+            let width = low.len();
+            for (i, (&v, &c)) in values.iter().zip(&clamped).enumerate() {
+                if i >= values.len() / width * width {
+                    // A partial last row is left alone.
+                    prop_assert!(v.to_bits() == c.to_bits());
+                } else {
+                    let expected = v.clamp(low[i % width], high[i % width]);
+                    prop_assert!(expected.to_bits() == c.to_bits() || (expected.is_nan() && c.is_nan()));
+                }
+            }
+            prop_assert_eq!(any_non_finite(&values), values.iter().any(|v| !v.is_finite()));
+        }
+    }
 
     #[test]
     fn episode_ends_build_the_table() {

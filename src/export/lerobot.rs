@@ -403,7 +403,11 @@ pub fn write_lerobot(
 ) -> Result<()> {
     match ds.lerobot() {
         Some(meta) if !augment => atomic::write_dir(target, overwrite, |tmp| {
-            from_lerobot(ds, meta, episodes, tmp, progress)
+            // The source's parquet files are read again: a panic of the parquet crate on a
+            // file damaged since the load is an error (and the temporary folder is removed).
+            crate::formats::lerobot::contain_panics(&meta.root, || {
+                from_lerobot(ds, meta, episodes, tmp, progress)
+            })
         }),
         Some(meta) if !meta.video_keys().is_empty() => Err(err(
             target,
@@ -456,9 +460,7 @@ fn from_lerobot(
         let open = || File::open(&src).map_err(|e| SiftError::io(&src, "opening", e));
         // The footer's schema says "list" where the source wrote fixed-size lists; info.json's
         // shapes restore them, so the rewritten file has the source's types.
-        let probe =
-            ParquetRecordBatchReaderBuilder::try_new_with_options(open()?, reader_options())
-                .map_err(|e| err(&src, "parquet", e.to_string()))?;
+        let probe = crate::formats::lerobot::parquet_builder(&src)?;
         // The footer's other key-value metadata (the `huggingface` features) travels along.
         let kept_metadata: HashMap<String, String> = probe
             .metadata()
@@ -673,9 +675,8 @@ fn episodes_meta(
     let mut schema: Option<Arc<Schema>> = None;
     let mut new_index: Vec<i64> = Vec::new();
     for path in &files {
-        let f = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-        let reader = ParquetRecordBatchReaderBuilder::try_new_with_options(f, reader_options())
-            .and_then(|b| b.build())
+        let reader = crate::formats::lerobot::parquet_builder(path)?
+            .build()
             .map_err(|e| err(path, "parquet", e.to_string()))?;
         for batch in reader {
             let batch = batch.map_err(|e| err(path, "parquet", e.to_string()))?;

@@ -41,8 +41,9 @@ const INDEX_COLUMNS: [&str; 5] = [
     "index",
     "task_index",
 ];
-/// Rows per decoded batch: large enough to amortise the decoder, small enough to stay in cache.
-const BATCH_ROWS: usize = 8192;
+/// Rows per decoded batch: large enough to amortise the decoder, small enough that a batch of
+/// a 97-139 wide state (400-570 KB) stays in cache while it is checked, clipped and copied.
+const BATCH_ROWS: usize = 1024;
 
 /// How Sift opens LeRobot's parquet files: the schema from the parquet footer alone. The embedded
 /// Arrow schema (`ARROW:schema`, a flatbuffer) is not decoded: arrow-ipc 58 panics on a damaged
@@ -284,14 +285,60 @@ fn data_files(root: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// Checks that every column chunk the footer describes lies inside the file: the parquet crate
+/// asserts (panics) on a negative offset or length, and a chunk past the end is truncation.
+fn check_column_chunks(
+    path: &Path,
+    metadata: &parquet::file::metadata::ParquetMetaData,
+    file_len: u64,
+) -> Result<()> {
+    for (g, group) in metadata.row_groups().iter().enumerate() {
+        for column in group.columns() {
+            let start = column
+                .dictionary_page_offset()
+                .unwrap_or(column.data_page_offset());
+            let len = column.compressed_size();
+            let end = u64::try_from(start)
+                .ok()
+                .zip(u64::try_from(len).ok())
+                .and_then(|(start, len)| start.checked_add(len));
+            if end.is_none_or(|end| end > file_len) {
+                return Err(err(
+                    path,
+                    column.column_path().string(),
+                    format!(
+                        "row group {g}: the column chunk at offset {start}, {len} bytes, lies \
+                         outside the file's {file_len} bytes (truncated or corrupt footer)"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Opens a parquet file through the Arrow reader with [`reader_options`], its footer checked
+/// ([`check_column_chunks`]) before anything reads a page.
+pub fn parquet_builder(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>> {
+    let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
+    let file_len = file
+        .metadata()
+        .map_err(|e| SiftError::io(path, "reading the size of", e))?
+        .len();
+    let builder = contain_panics(path, || {
+        ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
+            .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))
+    })?;
+    check_column_chunks(path, builder.metadata(), file_len)?;
+    Ok(builder)
+}
+
 /// Opens a parquet file for reading the named top-level columns (all of them must exist).
 fn open_parquet(
     path: &Path,
     columns: &[&str],
 ) -> Result<parquet::arrow::arrow_reader::ParquetRecordBatchReader> {
-    let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-    let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
-        .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
+    let builder = parquet_builder(path)?;
     let schema = builder.schema().clone();
     let mut roots = Vec::with_capacity(columns.len());
     for name in columns {
@@ -473,16 +520,13 @@ fn read_tasks(root: &Path) -> Result<Vec<String>> {
     if !path.is_file() {
         return Ok(Vec::new());
     }
-    let file = File::open(&path).map_err(|e| SiftError::io(&path, "opening", e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
-        .and_then(|b| b.build())
-        .map_err(|e| {
-            err(
-                &path,
-                "parquet",
-                format!("not a readable parquet file: {e}"),
-            )
-        })?;
+    let reader = parquet_builder(&path)?.build().map_err(|e| {
+        err(
+            &path,
+            "parquet",
+            format!("not a readable parquet file: {e}"),
+        )
+    })?;
     let mut by_index: BTreeMap<i64, String> = BTreeMap::new();
     for batch in reader {
         let batch = batch.map_err(|e| err(&path, "parquet", e.to_string()))?;
@@ -557,14 +601,17 @@ pub fn read_episode_rows(root: &Path, video_keys: &[String]) -> Result<Vec<Episo
     }
     let mut rows = Vec::new();
     for path in &files {
+        contain_panics(path, || read_episode_file(path, video_keys, &mut rows))?;
+    }
+    rows.sort_by_key(|r| r.episode_index);
+    Ok(rows)
+}
+
+/// Appends the episodes described by one `meta/episodes` file.
+fn read_episode_file(path: &Path, video_keys: &[String], rows: &mut Vec<EpisodeRow>) -> Result<()> {
+    {
         let mut columns = vec!["episode_index".to_string(), "length".to_string()];
-        let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-        let has_tasks =
-            ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
-                .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?
-                .schema()
-                .index_of("tasks")
-                .is_ok();
+        let has_tasks = parquet_builder(path)?.schema().index_of("tasks").is_ok();
         if has_tasks {
             columns.push("tasks".into());
         }
@@ -653,8 +700,7 @@ pub fn read_episode_rows(root: &Path, video_keys: &[String]) -> Result<Vec<Episo
             }
         }
     }
-    rows.sort_by_key(|r| r.episode_index);
-    Ok(rows)
+    Ok(())
 }
 
 /// Whether a LeRobot dataset is TriFinger data written by Sift (or shaped like it): then it
@@ -688,6 +734,70 @@ struct Columns<'a> {
     reward: Option<&'a str>,
     has_done: bool,
     has_task_index: bool,
+    /// The observation bounds to clip to as the rows land (TriFinger layouts), low then high.
+    clip: Option<(&'a [f32], &'a [f32])>,
+    /// Whether to gather each column's minimum and maximum (a generic layout's bounds).
+    bounds: bool,
+}
+
+/// What the data pass learns of one file's observations and actions on the way, so that no
+/// later pass over memory is needed for the finiteness check and a generic layout's bounds.
+struct FileSummary {
+    /// The first non-finite observation value (before any clip) and its flat index
+    /// (`row * obs_dim + column`) counted from the file's first row.
+    first_non_finite: Option<(usize, f32)>,
+    obs_bounds: ColumnBounds,
+    action_bounds: ColumnBounds,
+}
+
+/// Per-column minimum and maximum, NaN ignored (empty where not gathered).
+#[derive(Clone)]
+struct ColumnBounds {
+    low: Vec<f32>,
+    high: Vec<f32>,
+}
+
+impl ColumnBounds {
+    fn new(width: usize) -> Self {
+        ColumnBounds {
+            low: vec![f32::INFINITY; width],
+            high: vec![f32::NEG_INFINITY; width],
+        }
+    }
+
+    /// Takes in rows of `values`, `width` wide, that are columns `offset..offset + width`.
+    fn update(&mut self, values: &[f32], width: usize, offset: usize) {
+        let (low, high) = (
+            &mut self.low[offset..offset + width],
+            &mut self.high[offset..offset + width],
+        );
+        for row in values.chunks_exact(width) {
+            for ((l, h), &v) in low.iter_mut().zip(high.iter_mut()).zip(row) {
+                *l = l.min(v);
+                *h = h.max(v);
+            }
+        }
+    }
+
+    fn merge(&mut self, other: &ColumnBounds) {
+        for (a, &b) in self.low.iter_mut().zip(&other.low) {
+            *a = a.min(b);
+        }
+        for (a, &b) in self.high.iter_mut().zip(&other.high) {
+            *a = a.max(b);
+        }
+    }
+
+    /// The bounds, 0 for a column without a finite value.
+    fn finish(mut self) -> (Vec<f32>, Vec<f32>) {
+        for (l, h) in self.low.iter_mut().zip(self.high.iter_mut()) {
+            if !l.is_finite() || !h.is_finite() {
+                *l = 0.0;
+                *h = 0.0;
+            }
+        }
+        (self.low, self.high)
+    }
 }
 
 /// One data file's rows of every array.
@@ -736,7 +846,7 @@ fn read_leaf(
     (rows, width, repeated): (usize, usize, bool),
     scratch: &mut Scratch,
     mut read: impl FnMut(usize, &mut Scratch) -> parquet::errors::Result<(usize, usize, usize)>,
-    mut store: impl FnMut(usize, usize, &Scratch) -> Result<()>,
+    mut store: impl FnMut(usize, usize, &mut Scratch) -> Result<()>,
 ) -> Result<()> {
     let mut done = 0;
     while done < rows {
@@ -796,18 +906,37 @@ fn read_leaf(
 }
 
 /// Decodes one data file into its slices of the arrays, from the column chunks directly (no
-/// Arrow arrays in between: the values land in reused buffers and are copied once).
-fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> {
+/// Arrow arrays in between: the values land in reused buffers and are copied once). The
+/// finiteness check, the clip and the bounds run on each batch while it is in cache.
+fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<FileSummary> {
     use parquet::column::reader::ColumnReader;
     use parquet::file::reader::{FileReader, SerializedFileReader};
     let (d, w) = (spec.obs_dim, spec.action_dim);
     let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-    let reader = SerializedFileReader::new(file)
+    // The file is mapped, not read: parquet then slices each column chunk out of the map
+    // instead of reading it into a fresh buffer (tens of thousands of them in a file that
+    // LeRobot's writer cut into one row group per episode), and `populate` maps the pages in
+    // one call instead of one fault each (docs/PERFORMANCE.md "LeRobot v3.0").
+    // SAFETY: a read-only private map of a file Sift never writes in place (its writers write a
+    // temporary and rename it, so a dataset replaced while mapped keeps its old inode). The
+    // bytes are only read through `Bytes`, which keeps the map alive as long as any slice of
+    // it; the one hazard left is another program truncating the file while it is read (a
+    // SIGBUS, as for any mapped reader, LMDB's included).
+    #[allow(unsafe_code)]
+    let map = unsafe { memmap2::MmapOptions::new().populate().map(&file) }
+        .map_err(|e| SiftError::io(path, "mapping", e))?;
+    let file_len = map.len() as u64;
+    let reader = SerializedFileReader::new(bytes::Bytes::from_owner(map))
         .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
+    check_column_chunks(path, reader.metadata(), file_len)?;
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
     let leaf = |name: &str| leaf_index(path, &schema, name);
     let mut scratch = Scratch::default();
     let mut row = 0usize;
+    let mut first_non_finite: Option<(usize, f32)> = None;
+    let bounds_width = |w: usize| if spec.bounds { w } else { 0 };
+    let mut obs_bounds = ColumnBounds::new(bounds_width(d));
+    let mut action_bounds = ColumnBounds::new(bounds_width(w));
     for g in 0..reader.num_row_groups() {
         let group = reader
             .get_row_group(g)
@@ -833,7 +962,7 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
         let floats = |name: &str,
                       width: usize,
                       scratch: &mut Scratch,
-                      store: &mut dyn FnMut(usize, usize, &[f32])|
+                      store: &mut dyn FnMut(usize, usize, &mut [f32])|
          -> Result<()> {
             match column(name)? {
                 (ColumnReader::FloatColumnReader(mut r), repeated) => read_leaf(
@@ -851,7 +980,7 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
                         )
                     },
                     |at, n, s| {
-                        store(at, n, &s.f32s);
+                        store(at, n, &mut s.f32s);
                         Ok(())
                     },
                 ),
@@ -874,7 +1003,7 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
                         |at, n, s| {
                             converted.clear();
                             converted.extend(s.f64s.iter().map(|&v| v as f32));
-                            store(at, n, &converted);
+                            store(at, n, &mut converted);
                             Ok(())
                         },
                     )
@@ -892,6 +1021,22 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
         for (name, &fw) in spec.obs.iter().zip(spec.widths) {
             let block = &mut out.obs[row * d..(row + rows) * d];
             floats(name, fw, &mut scratch, &mut |at, n, values| {
+                if first_non_finite.is_none()
+                    && crate::dataset::any_non_finite(values)
+                    && let Some(i) = values.iter().position(|v| !v.is_finite())
+                {
+                    first_non_finite = Some(((row + at + i / fw) * d + offset + i % fw, values[i]));
+                }
+                if spec.bounds {
+                    obs_bounds.update(values, fw, offset);
+                }
+                if let Some((low, high)) = spec.clip {
+                    crate::dataset::clamp_rows(
+                        values,
+                        &low[offset..offset + fw],
+                        &high[offset..offset + fw],
+                    );
+                }
                 let dst = &mut block[at * d..(at + n) * d];
                 if fw == d {
                     dst.copy_from_slice(values);
@@ -905,6 +1050,9 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
         }
         let actions = &mut out.actions[row * w..(row + rows) * w];
         floats("action", w, &mut scratch, &mut |at, n, v| {
+            if spec.bounds {
+                action_bounds.update(v, w, 0);
+            }
             actions[at * w..(at + n) * w].copy_from_slice(v);
         })?;
         if let Some(name) = spec.reward {
@@ -1006,11 +1154,39 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<()> 
             ),
         ));
     }
-    Ok(())
+    Ok(FileSummary {
+        first_non_finite,
+        obs_bounds,
+        action_bounds,
+    })
 }
 
 /// Reads a LeRobot v3.0 dataset folder.
 pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
+    contain_panics(root, || read_unguarded(root, options))
+}
+
+/// Runs `f`, turning a panic inside it into an error that names `path`. The parquet crate
+/// (58) still asserts on some damaged files (a data page that claims dictionary encoding in a
+/// column chunk without a dictionary; an Arrow buffer shorter than its page says): a damaged
+/// file must be refused, never bring the program down. Only reads go through here, so nothing
+/// half-done outlives the panic (the arrays it filled are dropped with it).
+pub fn contain_panics<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let message = payload
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".into());
+        Err(err(
+            path,
+            "parquet",
+            format!("the parquet decoder failed on a damaged file: {message}"),
+        ))
+    })
+}
+
+fn read_unguarded(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     let info = read_info(root)?;
     let info_path = root.join(INFO_FILE);
     let obs_names = observation_features(root, &info, options.obs_features.as_deref())?;
@@ -1076,9 +1252,7 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     // of the arrays, the files side by side on the pool.
     let mut file_rows = Vec::with_capacity(files.len());
     for path in &files {
-        let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
-        let builder = ParquetRecordBatchReaderBuilder::try_new_with_options(file, reader_options())
-            .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
+        let builder = parquet_builder(path)?;
         let rows = usize::try_from(builder.metadata().file_metadata().num_rows())
             .map_err(|_| err(path, "parquet", "a negative row count"))?;
         file_rows.push(rows);
@@ -1101,6 +1275,17 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     let mut task_index = super::alloc::<i64>(root, "task_index", n)?;
     let mut done = vec![false; if has_done { n } else { 0 }];
 
+    // A full load checks, clips and bounds the rows as they are decoded; a partial load does
+    // it on the rows it keeps (values outside the range must neither fail nor bound the load).
+    let trifinger = trifinger_layout(&info, &obs_names);
+    let fused = options
+        .episodes
+        .as_ref()
+        .is_none_or(|range| *range == (0..info.total_episodes));
+    let clip_bounds = trifinger
+        .as_ref()
+        .filter(|_| options.clip)
+        .map(Layout::obs_bounds);
     let spec = Columns {
         obs: &obs_names,
         widths: &widths,
@@ -1109,8 +1294,13 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
         reward: reward.as_deref(),
         has_done,
         has_task_index,
+        clip: clip_bounds
+            .as_ref()
+            .filter(|_| fused)
+            .map(|(low, high)| (low.as_slice(), high.as_slice())),
+        bounds: fused && trifinger.is_none(),
     };
-    {
+    let summaries = {
         let mut outs = Vec::with_capacity(files.len());
         let (mut o, mut a, mut r) = (&mut obs[..], &mut actions[..], &mut rewards[..]);
         let (mut e, mut f, mut t) = (
@@ -1144,8 +1334,9 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
         use rayon::prelude::*;
         outs.into_par_iter()
             .zip(files.par_iter())
-            .try_for_each(|(out, path)| decode_file(path, &spec, out))?;
-    }
+            .map(|(out, path)| contain_panics(path, || decode_file(path, &spec, out)))
+            .collect::<Result<Vec<FileSummary>>>()?
+    };
     // Which file each row came from: the files tile the rows in order.
     let mut file_of_row_start: Vec<(usize, usize)> = Vec::with_capacity(files.len());
     let mut row = 0;
@@ -1239,7 +1430,7 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
             ),
         ));
     }
-    let tasks = read_tasks(root)?;
+    let tasks = contain_panics(&root.join("meta/tasks.parquet"), || read_tasks(root))?;
     let mut meta_episodes = Vec::with_capacity(episodes.len());
     for (i, (row, ep)) in rows.into_iter().zip(&episodes).enumerate() {
         if row.episode_index != i as i64 || row.length != ep.len {
@@ -1303,23 +1494,49 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
         _ => (0, 0, false),
     };
 
-    let layout = match trifinger_layout(&info, &obs_names) {
+    let layout = match trifinger {
         Some(layout) => layout,
         None => {
             let named = |name: &String| {
                 let f = &info.features[name];
                 (name.clone(), f.width(), f.names.clone())
             };
+            let (obs_bounds, action_bounds) = if fused {
+                let mut obs_bounds = ColumnBounds::new(obs_dim);
+                let mut action_bounds = ColumnBounds::new(action_dim);
+                for s in &summaries {
+                    obs_bounds.merge(&s.obs_bounds);
+                    action_bounds.merge(&s.action_bounds);
+                }
+                (obs_bounds.finish(), action_bounds.finish())
+            } else {
+                (
+                    column_bounds(&obs, obs_dim),
+                    column_bounds(&actions, action_dim),
+                )
+            };
             Layout::generic(
                 obs_names.iter().map(named).collect(),
                 vec![named(&"action".to_string())],
-                column_bounds(&obs, obs_dim),
-                column_bounds(&actions, action_dim),
+                obs_bounds,
+                action_bounds,
             )
         }
     };
+    let non_finite = if fused {
+        // The files tile the rows in order: the first file with one holds the first.
+        summaries
+            .iter()
+            .zip(&file_of_row_start)
+            .find_map(|(s, &(start, _))| {
+                s.first_non_finite
+                    .map(|(i, value)| (start + i / obs_dim, i % obs_dim, value))
+            })
+    } else {
+        crate::dataset::first_non_finite(&obs, obs_dim)
+    };
     if !options.allow_non_finite
-        && let Some((row, col, value)) = crate::dataset::first_non_finite(&obs, obs_dim)
+        && let Some((row, col, value)) = non_finite
     {
         return Err(SiftError::NonFinite {
             path: root.to_path_buf(),
@@ -1334,6 +1551,9 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
                 .map(|f| format!(" ({})", f.name))
                 .unwrap_or_default(),
         });
+    }
+    if !fused && clip_bounds.is_some() {
+        crate::dataset::clip_rows(&layout, &mut obs);
     }
     let n = rewards.len();
     let mut timeouts = vec![false; n];

@@ -344,11 +344,8 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<Dataset> {
                         .into(),
                 });
             }
-            let mut ds = lerobot::read(path, options)?;
-            if options.clip && ds.layout().is_trifinger() {
-                ds.clip_to_bounds();
-            }
-            Ok(ds)
+            // The reader clips a TriFinger layout's rows itself, as they are decoded.
+            lerobot::read(path, options)
         }
     }
 }
@@ -472,15 +469,14 @@ pub fn read_with(
     let (low, high) = layout.obs_bounds();
     let first_bad = AtomicUsize::new(usize::MAX);
     let hook = |first_row: usize, piece: &mut [f32]| {
-        for (r, row) in piece.chunks_exact_mut(obs_dim).enumerate() {
-            if let Some(c) = row.iter().position(|v| !v.is_finite()) {
-                first_bad.fetch_min((first_row + r) * obs_dim + c, Ordering::Relaxed);
-            }
-            if options.clip {
-                for ((v, lo), hi) in row.iter_mut().zip(&low).zip(&high) {
-                    *v = v.clamp(*lo, *hi);
-                }
-            }
+        // Checked before the clip, which would turn an infinity into a bound.
+        if crate::dataset::any_non_finite(piece)
+            && let Some(i) = piece.iter().position(|v| !v.is_finite())
+        {
+            first_bad.fetch_min(first_row * obs_dim + i, Ordering::Relaxed);
+        }
+        if options.clip {
+            crate::dataset::clamp_rows(piece, &low, &high);
         }
     };
     reader.read_f32_rows("observations", rows.clone(), obs_dim, &mut obs, Some(&hook))?;
