@@ -9,6 +9,15 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
+    // A panic that the library contains (the parquet crate's, on a damaged LeRobot file) comes
+    // back as an error naming the file; the default hook would print it first as if the
+    // program had crashed. Every other panic is printed as usual.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !sift::formats::lerobot::panic_is_contained() {
+            default_hook(info);
+        }
+    }));
     let args = cli::Cli::parse();
     match cli::run(args) {
         Ok(code) => code,

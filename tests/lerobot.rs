@@ -883,3 +883,38 @@ fn a_footer_with_a_column_chunk_outside_the_file_is_refused_not_a_panic() {
         Ok(_) => panic!("the damaged tasks table read"),
     }
 }
+
+/// A page header the parquet crate panics on (campaign seed 3, case 43459: a data page of
+/// `meta/tasks.parquet` that claims dictionary encoding without a dictionary) is refused with
+/// one error line naming the file, and no panic message before it.
+#[test]
+fn a_parquet_decoder_panic_on_a_damaged_file_is_one_clean_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = dir.path().join("case");
+    let run = common::sift(&[
+        "bench",
+        "corrupt",
+        "--seed",
+        "3",
+        "--formats",
+        "lerobot",
+        "--replay",
+        "43459",
+        case.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let root = case.join("case-43459/base-lerobot");
+    let run = common::sift(&["inspect", root.to_str().unwrap()]);
+    assert_eq!(run.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("meta/tasks.parquet") && stderr.contains("the parquet decoder failed"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+}

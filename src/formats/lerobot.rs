@@ -1166,13 +1166,36 @@ pub fn read(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     contain_panics(root, || read_unguarded(root, options))
 }
 
+thread_local! {
+    /// How many [`contain_panics`] calls are running on this thread.
+    static CONTAINING: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// Whether a panic on this thread now would be caught by [`contain_panics`] and reported as an
+/// error: a panic hook at the program's edge can then stay quiet instead of printing a message
+/// that looks like a crash before the clean error.
+pub fn panic_is_contained() -> bool {
+    CONTAINING.with(|c| c.get() > 0)
+}
+
 /// Runs `f`, turning a panic inside it into an error that names `path`. The parquet crate
 /// (58) still asserts on some damaged files (a data page that claims dictionary encoding in a
 /// column chunk without a dictionary; an Arrow buffer shorter than its page says): a damaged
 /// file must be refused, never bring the program down. Only reads go through here, so nothing
 /// half-done outlives the panic (the arrays it filled are dropped with it).
 pub fn contain_panics<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+    /// Counts this call in `CONTAINING` until dropped, unwinding included.
+    struct Containing;
+    impl Drop for Containing {
+        fn drop(&mut self) {
+            CONTAINING.with(|c| c.set(c.get().saturating_sub(1)));
+        }
+    }
+    CONTAINING.with(|c| c.set(c.get() + 1));
+    let guard = Containing;
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    drop(guard);
+    outcome.unwrap_or_else(|payload| {
         let message = payload
             .downcast_ref::<&str>()
             .map(|s| (*s).to_string())
