@@ -848,30 +848,36 @@ fn a_generic_layouts_bounds_are_the_loaded_rows_minimum_and_maximum() {
     }
 }
 
-/// A footer whose column chunk has a negative length (case 8476 of the corruption campaign's
-/// seed 2: bit flips in `meta/tasks.parquet`) is refused by name; the parquet crate asserts on
-/// it, so it once panicked.
-#[test]
-fn a_footer_with_a_column_chunk_outside_the_file_is_refused_not_a_panic() {
-    let dir = tempfile::tempdir().unwrap();
-    let case = dir.path().join("case");
+/// Rebuilds case `case` of the LeRobot corruption campaign with `seed` under `dir` and returns
+/// the damaged dataset's folder.
+fn replay_corruption(dir: &Path, seed: u64, case: u64) -> PathBuf {
+    let out = dir.join("case");
     let run = common::sift(&[
         "bench",
         "corrupt",
         "--seed",
-        "2",
+        &seed.to_string(),
         "--formats",
         "lerobot",
         "--replay",
-        "8476",
-        case.to_str().unwrap(),
+        &case.to_string(),
+        out.to_str().unwrap(),
     ]);
     assert!(
         run.status.success(),
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let root = case.join("case-8476/base-lerobot");
+    out.join(format!("case-{case}/base-lerobot"))
+}
+
+/// A footer whose column chunk has a negative length (case 8476 of the corruption campaign's
+/// seed 2: bit flips in `meta/tasks.parquet`) is refused by name; the parquet crate asserts on
+/// it, so it once panicked.
+#[test]
+fn a_footer_with_a_column_chunk_outside_the_file_is_refused_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = replay_corruption(dir.path(), 2, 8476);
     match formats::read(&root, &ReadOptions::default()) {
         Err(e) => {
             let e = e.to_string();
@@ -890,24 +896,7 @@ fn a_footer_with_a_column_chunk_outside_the_file_is_refused_not_a_panic() {
 #[test]
 fn a_parquet_decoder_panic_on_a_damaged_file_is_one_clean_error() {
     let dir = tempfile::tempdir().unwrap();
-    let case = dir.path().join("case");
-    let run = common::sift(&[
-        "bench",
-        "corrupt",
-        "--seed",
-        "3",
-        "--formats",
-        "lerobot",
-        "--replay",
-        "43459",
-        case.to_str().unwrap(),
-    ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let root = case.join("case-43459/base-lerobot");
+    let root = replay_corruption(dir.path(), 3, 43459);
     let run = common::sift(&["inspect", root.to_str().unwrap()]);
     assert_eq!(run.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&run.stderr);

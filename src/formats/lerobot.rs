@@ -908,9 +908,17 @@ fn read_leaf(
 /// Decodes one data file into its slices of the arrays, from the column chunks directly (no
 /// Arrow arrays in between: the values land in reused buffers and are copied once). The
 /// finiteness check, the clip and the bounds run on each batch while it is in cache.
-fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<FileSummary> {
+/// `metadata` is the footer the row count came from (parsed and checked once, in
+/// [`parquet_builder`]).
+fn decode_file(
+    path: &Path,
+    metadata: &parquet::file::metadata::ParquetMetaData,
+    spec: &Columns<'_>,
+    out: FileOut<'_>,
+) -> Result<FileSummary> {
     use parquet::column::reader::ColumnReader;
-    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::file::reader::RowGroupReader;
+    use parquet::file::serialized_reader::SerializedRowGroupReader;
     let (d, w) = (spec.obs_dim, spec.action_dim);
     let file = File::open(path).map_err(|e| SiftError::io(path, "opening", e))?;
     // The file is mapped, not read: parquet then slices each column chunk out of the map
@@ -925,11 +933,12 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<File
     #[allow(unsafe_code)]
     let map = unsafe { memmap2::MmapOptions::new().populate().map(&file) }
         .map_err(|e| SiftError::io(path, "mapping", e))?;
-    let file_len = map.len() as u64;
-    let reader = SerializedFileReader::new(bytes::Bytes::from_owner(map))
-        .map_err(|e| err(path, "parquet", format!("not a readable parquet file: {e}")))?;
-    check_column_chunks(path, reader.metadata(), file_len)?;
-    let schema = reader.metadata().file_metadata().schema_descr_ptr();
+    // Row groups are read against the footer already parsed; a file changed since then fails
+    // as a chunk past the end of the map (an error) or inside `contain_panics`.
+    let data = std::sync::Arc::new(bytes::Bytes::from_owner(map));
+    let properties =
+        std::sync::Arc::new(parquet::file::properties::ReaderProperties::builder().build());
+    let schema = metadata.file_metadata().schema_descr_ptr();
     let leaf = |name: &str| leaf_index(path, &schema, name);
     let mut scratch = Scratch::default();
     let mut row = 0usize;
@@ -937,10 +946,14 @@ fn decode_file(path: &Path, spec: &Columns<'_>, out: FileOut<'_>) -> Result<File
     let bounds_width = |w: usize| if spec.bounds { w } else { 0 };
     let mut obs_bounds = ColumnBounds::new(bounds_width(d));
     let mut action_bounds = ColumnBounds::new(bounds_width(w));
-    for g in 0..reader.num_row_groups() {
-        let group = reader
-            .get_row_group(g)
-            .map_err(|e| err(path, "parquet", format!("row group {g}: {e}")))?;
+    for g in 0..metadata.num_row_groups() {
+        let group = SerializedRowGroupReader::new(
+            data.clone(),
+            metadata.row_group(g),
+            None,
+            properties.clone(),
+        )
+        .map_err(|e| err(path, "parquet", format!("row group {g}: {e}")))?;
         let rows = usize::try_from(group.metadata().num_rows())
             .map_err(|_| err(path, "parquet", "a negative row count"))?;
         if row + rows > out.rewards.len() {
@@ -1274,8 +1287,10 @@ fn read_unguarded(root: &Path, options: &ReadOptions) -> Result<Dataset> {
     // Rows per file from the footers, so that every file decodes straight into its own slice
     // of the arrays, the files side by side on the pool.
     let mut file_rows = Vec::with_capacity(files.len());
+    let mut footers = Vec::with_capacity(files.len());
     for path in &files {
         let builder = parquet_builder(path)?;
+        footers.push(builder.metadata().clone());
         let rows = usize::try_from(builder.metadata().file_metadata().num_rows())
             .map_err(|_| err(path, "parquet", "a negative row count"))?;
         file_rows.push(rows);
@@ -1357,7 +1372,10 @@ fn read_unguarded(root: &Path, options: &ReadOptions) -> Result<Dataset> {
         use rayon::prelude::*;
         outs.into_par_iter()
             .zip(files.par_iter())
-            .map(|(out, path)| contain_panics(path, || decode_file(path, &spec, out)))
+            .zip(footers.par_iter())
+            .map(|((out, path), footer)| {
+                contain_panics(path, || decode_file(path, footer, &spec, out))
+            })
             .collect::<Result<Vec<FileSummary>>>()?
     };
     // Which file each row came from: the files tile the rows in order.
