@@ -240,8 +240,11 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
     .on_hover_text(file);
     if let Some(r) = data.filter.as_ref().and_then(|f| f.review.as_ref()) {
         let chose = r.calibration.map_or(String::new(), |c| {
+            let sure = c.theta_sd.map_or(String::new(), |sd| {
+                format!(" ± {sd:.3}: about {:.0} % expert", 100.0 * (1.0 - c.theta))
+            });
             format!(
-                " (they set the classifier's weight {:.1}, theta {:.3})",
+                " (they set the classifier's weight {:.1}, theta {:.3}{sure})",
                 c.classifier_weight, c.theta
             )
         });

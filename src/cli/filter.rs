@@ -134,8 +134,9 @@ pub struct FilterArgs {
     /// The analyst's review labels (`episode,is_expert`; a subset of a labels file will do):
     /// reviewed experts are positives and reviewed non-experts real negatives in every turn,
     /// each reviewed episode's selection is its label, and with the default recipe the labels
-    /// choose the fused rank's classifier weight. Default: `<stem>.review.csv` beside the
-    /// dataset, when it exists.
+    /// choose the fused rank's classifier weight and its threshold (the share of experts they
+    /// imply, instead of half). Default: `<stem>.review.csv` beside the dataset, when it
+    /// exists.
     #[arg(long, conflicts_with = "no_review")]
     review: Option<PathBuf>,
     /// Ignore the review file beside the dataset.
@@ -345,6 +346,9 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     if let Some(d) = &result.diagnostics {
         outln!("{}", diagnostics_line(d));
     }
+    if let Some(c) = result.review.as_ref().and_then(|r| r.calibration) {
+        outln!("{}", calibration_line(&c));
+    }
     if let Some(expert) = &ws.expert {
         let first = ds.origin().first_episode;
         let as_mask = |indices: &[usize]| {
@@ -418,4 +422,21 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// What the review labels chose, in words: the weight, the threshold and, where the labels set
+/// it, how sure they are and the share of experts it implies.
+pub(crate) fn calibration_line(c: &sift::filter::fusion::Calibration) -> String {
+    let mut line = format!(
+        "review labels: classifier weight {:.1}, theta {:.3}",
+        c.classifier_weight, c.theta
+    );
+    if let Some(sd) = c.theta_sd {
+        line.push_str(&format!(
+            " +- {sd:.3} (about {:.0} % of the episodes expert)",
+            100.0 * (1.0 - c.theta)
+        ));
+    }
+    line.push_str(&format!(", {} reviewed on the wrong side", c.errors));
+    line
 }

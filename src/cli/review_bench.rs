@@ -122,10 +122,7 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
         };
         outln!("{}", serde_json::to_string(&round_line)?);
         if let Some(c) = result.review.as_ref().and_then(|r| r.calibration) {
-            eprintln!(
-                "round {round}: the labels chose classifier weight {:.1}, theta {:.3} ({} reviewed on the wrong side)",
-                c.classifier_weight, c.theta, c.errors
-            );
+            eprintln!("round {round}: {}", super::filter::calibration_line(&c));
         }
         if reviewed.len() >= budget {
             break;

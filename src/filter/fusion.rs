@@ -15,9 +15,10 @@
 //!   `posterior >= 0.5` (the mean of max(posterior, 1 - posterior)): label-free, and only as
 //!   good as the model (two classes, one Gaussian each per view).
 //!
-//! - [`calibrate`]: with an analyst's review labels, the classifier's weight and the threshold
-//!   of the fused rank that put the fewest reviewed episodes on the wrong side, changing the
-//!   unreviewed fusion least.
+//! - [`calibrate`]: with an analyst's review labels, the classifier's weight that puts the
+//!   fewest reviewed episodes on the wrong side of the top half, changing the unreviewed
+//!   fusion least, and the threshold the labels imply ([`posterior_threshold`]: the share of
+//!   experts is not assumed to be half once an analyst has said otherwise).
 //!
 //! Every step is deterministic (no randomness; ties by index).
 
@@ -139,17 +140,79 @@ pub struct Calibration {
     pub theta: f64,
     /// Reviewed episodes that this weight and threshold put on the wrong side.
     pub errors: usize,
+    /// The posterior sd of `theta` ([`ReviewThreshold::Posterior`]): how sure the labels are of
+    /// where the cut runs (1 - theta is the share of experts they imply). Absent for the other
+    /// rules and in files written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub theta_sd: Option<f64>,
 }
 
 /// Where a review may put the fused rank's threshold.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReviewThreshold {
-    /// The top half, whatever the labels: what the default does. Moving it by the labels
-    /// measured 0.01-0.06 worse on the tuning sets (docs/RESULTS.md), where half the episodes
-    /// are expert; on data with another share the analyst moves it by eye.
+    /// The top half, whatever the labels (the threshold without labels). With labels it
+    /// cannot follow a share of experts other than half (docs/RESULTS.md: 0.10 below
+    /// [`ReviewThreshold::Posterior`] at 10 labels on sets a quarter or three quarters expert).
     TopHalf,
     /// Wherever the fewest reviewed episodes fall on the wrong side.
     FromLabels,
+    /// The posterior mean of the threshold given the reviewed episodes' labels and fused
+    /// quantiles ([`posterior_threshold`]): labels near the cut that are all on one side move it
+    /// well past them, mixed labels keep it where they mix.
+    Posterior,
+}
+
+/// How far, in fused quantile, the ranking's mistakes reach around the cut: the width of the
+/// logistic step of [`posterior_threshold`]'s likelihood (an episode 0.1 above the threshold
+/// is expert with probability 0.73, 0.3 above with 0.95). The fused ranking's AUC on the
+/// tuning sets, 0.93-0.96, puts its misordered episodes within about that of the cut.
+pub const THRESHOLD_SOFTNESS: f64 = 0.1;
+
+/// Points of the grid [`posterior_threshold`] integrates over.
+const THRESHOLD_GRID: usize = 400;
+
+/// The posterior mean of the fused rank's threshold `theta` (the share of episodes that are
+/// not expert) given reviewed episodes `(quantile, is_expert)`: a Beta(2, 2) prior (centred on
+/// the top half, the unreviewed default, and vanishing at 0 and 1) and a logistic likelihood,
+/// `p(expert | q) = 1 / (1 + exp(-(q - theta) / THRESHOLD_SOFTNESS))`, one factor per reviewed
+/// episode; integrated on a grid of [`THRESHOLD_GRID`] midpoints. Also the posterior sd. With no
+/// labels: (0.5, the prior's sd).
+pub fn posterior_threshold(reviewed: &[(f64, bool)]) -> (f64, f64) {
+    let grid = |k: usize| (k as f64 + 0.5) / THRESHOLD_GRID as f64;
+    let log_posterior: Vec<f64> = (0..THRESHOLD_GRID)
+        .map(|k| {
+            let theta = grid(k);
+            let prior = theta.ln() + (1.0 - theta).ln();
+            let likelihood: f64 = reviewed
+                .iter()
+                .map(|&(q, expert)| {
+                    let z = (q - theta) / THRESHOLD_SOFTNESS;
+                    // ln sigmoid(+-z), stable for large |z|.
+                    let t = if expert { z } else { -z };
+                    -(1.0 + (-t.abs()).exp()).ln() + t.min(0.0)
+                })
+                .sum();
+            prior + likelihood
+        })
+        .collect();
+    let peak = log_posterior
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let weights: Vec<f64> = log_posterior.iter().map(|l| (l - peak).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    let mean = (0..THRESHOLD_GRID)
+        .map(|k| weights[k] * grid(k))
+        .sum::<f64>()
+        / total;
+    let var = (0..THRESHOLD_GRID)
+        .map(|k| weights[k] * (grid(k) - mean).powi(2))
+        .sum::<f64>()
+        / total;
+    if reviewed.is_empty() {
+        return (0.5, var.sqrt());
+    }
+    (mean, var.sqrt())
 }
 
 /// The weight (and, with [`ReviewThreshold::FromLabels`], the threshold) of the fused rank
@@ -171,6 +234,7 @@ pub fn calibrate(
         classifier_weight: default_weight,
         theta: 0.5,
         errors: 0,
+        theta_sd: None,
     };
     let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
     let reviewed: Vec<(usize, bool)> = reviewed
@@ -198,7 +262,7 @@ pub fn calibrate(
             .sum::<usize>();
         // A threshold at 0.5 or at any episode's quantile (the ones that change a selection).
         let mut thetas: Vec<f64> = match threshold {
-            ReviewThreshold::TopHalf => vec![0.5],
+            ReviewThreshold::TopHalf | ReviewThreshold::Posterior => vec![0.5],
             ReviewThreshold::FromLabels => q.iter().copied().chain([0.5]).collect(),
         };
         thetas.sort_by(f64::total_cmp);
@@ -218,10 +282,23 @@ pub fn calibrate(
                     classifier_weight: w,
                     theta,
                     errors,
+                    theta_sd: None,
                 };
                 best_key = key;
             }
         }
+    }
+    if threshold == ReviewThreshold::Posterior && !reviewed.is_empty() {
+        // The weight as the top half chose it; the threshold from the labels on its ranks.
+        let q = weighted_fused_quantiles(returns, classifier, best.classifier_weight);
+        let on_ranks: Vec<(f64, bool)> = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
+        let (theta, sd) = posterior_threshold(&on_ranks);
+        best.theta = theta;
+        best.theta_sd = Some(sd);
+        best.errors = reviewed
+            .iter()
+            .filter(|&&(e, expert)| (q[e] >= best.theta) != expert)
+            .count();
     }
     best
 }
@@ -509,7 +586,78 @@ mod tests {
         assert!(c.theta <= 0.325 + 1e-9 && c.theta > 0.275, "{c:?}");
     }
 
+    #[test]
+    fn the_posterior_threshold_moves_past_one_sided_labels_and_stays_between_mixed_ones() {
+        // No labels: the prior's mean, the top half.
+        let (theta, sd) = posterior_threshold(&[]);
+        assert_eq!(theta, 0.5);
+        // Beta(2, 2): sd sqrt(1 / 20).
+        assert!((sd - 0.05f64.sqrt()).abs() < 1e-3, "{sd}");
+        // Five non-experts around the median: the cut moves well above them (a quarter set).
+        let below: Vec<(f64, bool)> = [0.44, 0.47, 0.5, 0.53, 0.56].map(|q| (q, false)).to_vec();
+        let (up, up_sd) = posterior_threshold(&below);
+        assert!(up > 0.68 && up < 0.85, "{up}");
+        assert!(up_sd < sd, "{up_sd}");
+        // Mirrored (experts below the median): mirrored threshold.
+        let above: Vec<(f64, bool)> = below.iter().map(|&(q, _)| (1.0 - q, true)).collect();
+        let (down, _) = posterior_threshold(&above);
+        assert!((down - (1.0 - up)).abs() < 1e-9, "{down} {up}");
+        // Mixed labels at the median keep the cut there, surer than the prior.
+        let mixed = [(0.45, false), (0.48, false), (0.52, true), (0.55, true)];
+        let (mid, mid_sd) = posterior_threshold(&mixed);
+        assert!((mid - 0.5).abs() < 1e-9, "{mid}");
+        assert!(mid_sd < sd, "{mid_sd}");
+    }
+
+    #[test]
+    fn posterior_calibration_keeps_the_top_halfs_weight_and_moves_the_threshold() {
+        let returns: Vec<f64> = (0..40).map(f64::from).collect();
+        let classifier = rank_scores(&returns);
+        // Non-experts reviewed just above the median: the cut goes above them.
+        let labels = [
+            (20, false),
+            (21, false),
+            (22, false),
+            (23, false),
+            (24, false),
+        ];
+        let c = calibrate(
+            &returns,
+            &classifier,
+            &labels,
+            ReviewThreshold::Posterior,
+            EQUAL_WEIGHT,
+        );
+        let fixed = calibrate(
+            &returns,
+            &classifier,
+            &labels,
+            ReviewThreshold::TopHalf,
+            EQUAL_WEIGHT,
+        );
+        assert_eq!(c.classifier_weight, fixed.classifier_weight);
+        assert_eq!((fixed.theta, fixed.errors, fixed.theta_sd), (0.5, 5, None));
+        assert!(c.theta > 0.7, "{c:?}");
+        assert_eq!(c.errors, 0);
+        assert!(c.theta_sd.is_some_and(|sd| sd > 0.0 && sd < 0.2), "{c:?}");
+    }
+
     proptest::proptest! {
+        #[test]
+        fn the_posterior_threshold_rises_with_each_non_expert_label(
+            labels in proptest::collection::vec((0.0f64..1.0, proptest::bool::ANY), 0..12),
+            extra in 0.0f64..1.0,
+        ) {
+            let (theta, sd) = posterior_threshold(&labels);
+            proptest::prop_assert!(theta > 0.0 && theta < 1.0 && sd > 0.0);
+            let mut more = labels.clone();
+            more.push((extra, false));
+            proptest::prop_assert!(posterior_threshold(&more).0 >= theta - 1e-12);
+            let mut more = labels.clone();
+            more.push((extra, true));
+            proptest::prop_assert!(posterior_threshold(&more).0 <= theta + 1e-12);
+        }
+
         #[test]
         fn calibration_never_does_worse_on_the_labels_than_the_default(
             returns in proptest::collection::vec(-100.0f64..100.0, 4..40),

@@ -1300,7 +1300,7 @@ fn run_on_pool(
                 &returns,
                 &view,
                 &reviewed,
-                ReviewThreshold::TopHalf,
+                ReviewThreshold::Posterior,
                 config.classifier_weight,
             );
             weight = c.classifier_weight;
@@ -1735,15 +1735,22 @@ mod tests {
         let record = r.review.as_ref().unwrap();
         assert_eq!((record.experts, record.not_experts), (1, 2));
         assert_eq!(record.file.as_deref(), Some("r.review.csv"));
-        // The threshold stays at the top half (the default takes half the episodes for expert);
-        // the labels chose the weight, and every expert is still in.
+        // Two non-experts above the median and no expert below it: the threshold moves up
+        // (14 of the 40 episodes are expert), with a spread, and every expert is still in.
         let c = record.calibration.unwrap();
-        assert_eq!((r.theta_conf, c.theta, c.errors), (0.5, 0.5, 0), "{c:?}");
+        assert_eq!(r.theta_conf, c.theta);
+        assert!(c.theta > 0.5 && c.errors == 0, "{c:?}");
+        assert!(c.theta_sd.is_some_and(|sd| sd > 0.0), "{c:?}");
         for (e, score) in r.episodes.iter().enumerate() {
             if expert[e] {
                 assert!(score.selected, "expert {e} left out");
             }
         }
+        let n_selected = |r: &FilterResult| r.episodes.iter().filter(|e| e.selected).count();
+        assert!(
+            n_selected(&r) < n_selected(&plain),
+            "the selection shrinks toward 14"
+        );
         // An analyst may overrule everything: expert 39, the highest return (a seed), is not
         // expert to them, weak episode 1 is. Neither the seed nor the scores decide then.
         let overruled = review(&[(39, false), (1, true)]);
