@@ -428,6 +428,10 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
         stdout.contains("diagnostics (no labels): expert fraction"),
         "{stdout}"
     );
+    assert!(
+        stdout.contains("the top half assumes about half the episodes are expert"),
+        "the default says what it assumes: {stdout}"
+    );
     let turn = &r["turns"][0];
     assert_eq!(
         turn["n_selected"].as_u64().unwrap() + turn["left"].as_u64().unwrap(),
@@ -622,6 +626,15 @@ fn a_review_file_is_honoured_and_recorded() {
             .ends_with("mine.review.csv")
     );
     assert!(r["review"]["calibration"]["classifier_weight"].is_number());
+    // The labels set the threshold too, and say how sure they are of it.
+    let c = &r["review"]["calibration"];
+    assert_eq!(c["theta"], r["theta_conf"], "{c}");
+    assert!(c["theta_sd"].as_f64().is_some_and(|sd| sd > 0.0), "{c}");
+    assert!(
+        stdout.contains("review labels: classifier weight")
+            && stdout.contains("% of the episodes expert"),
+        "{stdout}"
+    );
     let ep = |e: usize| &r["episodes"][e];
     assert_eq!(ep(index(expert_row))["reviewed"], true);
     assert_eq!(ep(index(expert_row))["selected"], true);

@@ -346,8 +346,15 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     if let Some(d) = &result.diagnostics {
         outln!("{}", diagnostics_line(d));
     }
-    if let Some(c) = result.review.as_ref().and_then(|r| r.calibration) {
-        outln!("{}", calibration_line(&c));
+    match result.review.as_ref().and_then(|r| r.calibration) {
+        Some(c) => outln!("{}", calibration_line(&c)),
+        // The one assumption the label-free default cannot check (docs/RESULTS.md: no
+        // label-free estimate of the share measured good enough to move the cut).
+        None if result.fused_classifier_weight().is_some() && result.theta_conf == 0.5 => outln!(
+            "the top half assumes about half the episodes are expert: review a few near the cut \
+             (the app's Review mode, or --review FILE) and the labels set it"
+        ),
+        None => {}
     }
     if let Some(expert) = &ws.expert {
         let first = ds.origin().first_episode;
