@@ -338,7 +338,11 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         ds.origin().path.display(),
         n_selected,
         ds.n_episodes(),
-        result.theta_conf,
+        // Four decimals, trailing zeros dropped: a threshold the labels set is a posterior
+        // mean, not a round number.
+        format!("{:.4}", result.theta_conf)
+            .trim_end_matches('0')
+            .trim_end_matches('.'),
         statistic,
         result.turns.len(),
         args.output.out.display()
