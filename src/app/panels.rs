@@ -240,9 +240,12 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
     .on_hover_text(file);
     if let Some(r) = data.filter.as_ref().and_then(|f| f.review.as_ref()) {
         let chose = r.calibration.map_or(String::new(), |c| {
-            let sure = c.theta_sd.map_or(String::new(), |sd| {
-                format!(" ± {sd:.3}: about {:.0} % expert", 100.0 * (1.0 - c.theta))
-            });
+            let sure = match (c.theta_sd, c.expert_share()) {
+                (Some(sd), Some(share)) => {
+                    format!(" ± {sd:.3}: about {:.0} % expert", 100.0 * share)
+                }
+                _ => String::new(),
+            };
             format!(
                 " (they set the classifier's weight {:.1}, theta {:.3}{sure})",
                 c.classifier_weight, c.theta

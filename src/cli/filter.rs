@@ -442,10 +442,10 @@ pub(crate) fn calibration_line(c: &sift::filter::fusion::Calibration) -> String 
         "review labels: classifier weight {:.1}, theta {:.3}",
         c.classifier_weight, c.theta
     );
-    if let Some(sd) = c.theta_sd {
+    if let (Some(sd), Some(share)) = (c.theta_sd, c.expert_share()) {
         line.push_str(&format!(
             " +- {sd:.3} (about {:.0} % of the episodes expert)",
-            100.0 * (1.0 - c.theta)
+            100.0 * share
         ));
     }
     line.push_str(&format!(", {} reviewed on the wrong side", c.errors));

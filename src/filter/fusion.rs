@@ -147,6 +147,14 @@ pub struct Calibration {
     pub theta_sd: Option<f64>,
 }
 
+impl Calibration {
+    /// The share of experts the threshold implies (1 - theta: theta is a quantile), where the
+    /// labels set it ([`ReviewThreshold::Posterior`]).
+    pub fn expert_share(&self) -> Option<f64> {
+        self.theta_sd.map(|_| 1.0 - self.theta)
+    }
+}
+
 /// Where a review may put the fused rank's threshold.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ReviewThreshold {
@@ -237,6 +245,8 @@ pub fn calibrate(
         theta_sd: None,
     };
     let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
+    // The reviewed episodes' quantiles under the best weight so far (the posterior's input).
+    let mut best_on_ranks: Vec<(f64, bool)> = Vec::new();
     let reviewed: Vec<(usize, bool)> = reviewed
         .iter()
         .copied()
@@ -285,19 +295,18 @@ pub fn calibrate(
                     theta_sd: None,
                 };
                 best_key = key;
+                best_on_ranks = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
             }
         }
     }
     if threshold == ReviewThreshold::Posterior && !reviewed.is_empty() {
         // The weight as the top half chose it; the threshold from the labels on its ranks.
-        let q = weighted_fused_quantiles(returns, classifier, best.classifier_weight);
-        let on_ranks: Vec<(f64, bool)> = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
-        let (theta, sd) = posterior_threshold(&on_ranks);
+        let (theta, sd) = posterior_threshold(&best_on_ranks);
         best.theta = theta;
         best.theta_sd = Some(sd);
-        best.errors = reviewed
+        best.errors = best_on_ranks
             .iter()
-            .filter(|&&(e, expert)| (q[e] >= best.theta) != expert)
+            .filter(|&&(q, expert)| (q >= theta) != expert)
             .count();
     }
     best
@@ -640,6 +649,8 @@ mod tests {
         assert!(c.theta > 0.7, "{c:?}");
         assert_eq!(c.errors, 0);
         assert!(c.theta_sd.is_some_and(|sd| sd > 0.0 && sd < 0.2), "{c:?}");
+        assert_eq!(c.expert_share(), Some(1.0 - c.theta));
+        assert_eq!(fixed.expert_share(), None, "the top half implies no share");
     }
 
     proptest::proptest! {
