@@ -429,6 +429,10 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
         "{stdout}"
     );
     assert!(
+        stdout.contains("(or less: weak episodes that succeed as often count too)"),
+        "the expert fraction says it is an upper estimate: {stdout}"
+    );
+    assert!(
         stdout.contains("the top half assumes about half the episodes are expert"),
         "the default says what it assumes: {stdout}"
     );

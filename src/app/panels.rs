@@ -396,13 +396,16 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
             "From the run's two-class mixture fit of the return and the classifier: no labels used",
         );
     ui.label(format!(
-        "expert fraction {:.0} %  ·  estimated accuracy {:.0} %",
+        "expert fraction {:.0} % or less  ·  estimated accuracy {:.0} %",
         100.0 * d.expert_fraction,
         100.0 * d.estimated_accuracy
     ))
     .on_hover_text(
         "The fit's mean posterior, and the accuracy it expects of posterior >= 0.5 (the mean of \
-         max(posterior, 1 - posterior)): only as good as the model",
+         max(posterior, 1 - posterior)): only as good as the model. The fraction counts the \
+         episodes of weak policies that succeed as often as the expert: on every labelled set \
+         measured it was at most 0.01 below the true share and up to 0.31 above it, so review a few episodes \
+         near the cut to set it",
     );
     let separations: Vec<String> = d
         .separation

@@ -180,6 +180,9 @@ impl FilterResult {
 pub struct Diagnostics {
     /// The estimated fraction of expert episodes: the mean posterior of a two-class mixture
     /// fitted to the rank scores of the return and the classifier ([`super::fusion::Fit`]).
+    /// It counts the episodes of weak policies that succeed about as often as the expert (what
+    /// the return separates is success): on the labelled sets measured it ran from 0.01 below
+    /// the true share to 0.31 above it (docs/RESULTS.md), so it is an upper estimate.
     pub expert_fraction: f64,
     /// The accuracy the fitted model expects of `posterior >= 0.5`: the mean of max(posterior,
     /// 1 - posterior). Label-free; only as good as the model (two classes, a Gaussian each on
