@@ -404,8 +404,8 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
         "The fit's mean posterior, and the accuracy it expects of posterior >= 0.5 (the mean of \
          max(posterior, 1 - posterior)): only as good as the model. The fraction counts the \
          episodes of weak policies that succeed as often as the expert: on every labelled set \
-         measured it was at most 0.01 below the true share and up to 0.31 above it, so review a few episodes \
-         near the cut to set it",
+         measured it was at most 0.01 below the true share and up to 0.31 above it, so review \
+         a few episodes near the cut to set it",
     );
     let separations: Vec<String> = d
         .separation

@@ -160,10 +160,7 @@ pub fn confidence_histogram_ui(ui: &mut Ui, state: &AppState, out: &mut Commands
 /// A tick label of a confidence axis: the probability, as a power of ten on the log axis.
 fn axis_tick(axis: ScoreAxis, x: f64) -> String {
     match axis {
-        ScoreAxis::Linear => {
-            let s = format!("{x:.3}");
-            s.trim_end_matches('0').trim_end_matches('.').to_owned()
-        }
+        ScoreAxis::Linear => sift::workspace::short_decimal(x, 3),
         ScoreAxis::Log10 if (x - x.round()).abs() < 1e-9 => match x.round() as i32 {
             0 => "1".to_owned(),
             k => format!("1e{k}"),

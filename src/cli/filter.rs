@@ -340,9 +340,7 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         ds.n_episodes(),
         // Four decimals, trailing zeros dropped: a threshold the labels set is a posterior
         // mean, not a round number.
-        format!("{:.4}", result.theta_conf)
-            .trim_end_matches('0')
-            .trim_end_matches('.'),
+        sift::workspace::short_decimal(result.theta_conf, 4),
         statistic,
         result.turns.len(),
         args.output.out.display()

@@ -295,7 +295,9 @@ pub fn calibrate(
                     theta_sd: None,
                 };
                 best_key = key;
-                best_on_ranks = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
+                if threshold == ReviewThreshold::Posterior {
+                    best_on_ranks = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
+                }
             }
         }
     }

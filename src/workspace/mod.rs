@@ -543,3 +543,29 @@ pub fn display_name(path: &Path) -> String {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| path.display().to_string())
 }
+
+/// `x` with at most `places` decimals, trailing zeros (and a bare point) dropped: how both
+/// front ends print a threshold or an axis tick (`0.5`, `0.4171`, `1`).
+pub fn short_decimal(x: f64, places: usize) -> String {
+    let s = format!("{x:.places$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        s
+    }
+}
+
+#[cfg(test)]
+mod short_decimal_tests {
+    use super::short_decimal;
+
+    #[test]
+    fn trailing_zeros_and_the_bare_point_go_and_integers_stay() {
+        assert_eq!(short_decimal(0.5, 4), "0.5");
+        assert_eq!(short_decimal(0.41712, 4), "0.4171");
+        assert_eq!(short_decimal(1.0, 3), "1");
+        assert_eq!(short_decimal(0.0, 3), "0");
+        assert_eq!(short_decimal(10.0, 0), "10");
+        assert_eq!(short_decimal(-0.25, 3), "-0.25");
+    }
+}
