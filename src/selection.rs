@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 pub use crate::filter::SelectionEntry;
+use crate::filter::Statistic;
 
 /// Manual overrides: episode index -> forced selection (true = include, false = exclude).
 pub type Overrides = BTreeMap<usize, bool>;
@@ -41,9 +42,10 @@ pub fn select_into(
     }
 }
 
-/// How [`review_queue`] orders the episodes, in words the app shows.
-pub const REVIEW_QUEUE_RULE: &str = "closest to theta_conf in units of its uncertainty: \
-     |score - theta| / (uncertainty + 0.01), smallest first; unreviewed episodes only";
+/// How [`review_queue`] orders the episodes around [`review_centre`], in words the app shows.
+pub const REVIEW_QUEUE_RULE: &str = "closest to the cut your labels imply on the fused rank \
+     (moved by every answer; theta_conf before the first) in units of its uncertainty: \
+     |score - cut| / (uncertainty + 0.01), smallest first; unreviewed episodes only";
 
 /// The uncertainty floor of [`review_queue`]: keeps an episode that one classifier scored
 /// (uncertainty 0) from ranking by its distance alone at a scale of its own.
@@ -77,6 +79,38 @@ pub fn review_queue(
         .collect();
     queue.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     queue.into_iter().map(|(_, e)| e).collect()
+}
+
+/// Where the review queue centres: on a fused rank with labels, the threshold they imply
+/// ([`labels_threshold`]), where the filter puts its cut once it retrains; each answer moves
+/// it, so the next question splits what the last ones left open instead of asking at one cut
+/// again. Otherwise (no labels yet, or another statistic, whose scores are not quantiles)
+/// `theta`. `reviewed` holds labels only (no skips).
+pub fn review_centre(
+    confidence: &[f64],
+    statistic: Statistic,
+    reviewed: &Overrides,
+    theta: f64,
+) -> f64 {
+    match statistic {
+        Statistic::Fused => labels_threshold(confidence, reviewed).unwrap_or(theta),
+        _ => theta,
+    }
+}
+
+/// The threshold that the reviewed episodes' labels imply on these scores (fused quantiles):
+/// the posterior mean of [`crate::filter::fusion::posterior_threshold`] over the reviewed
+/// episodes with a finite score; `None` when there are none. The filter sets its threshold
+/// the same way once it retrains; between retrains this is where the labels put it.
+pub fn labels_threshold(confidence: &[f64], reviewed: &Overrides) -> Option<f64> {
+    let ranks: Vec<(f64, bool)> = reviewed
+        .iter()
+        .filter_map(|(&e, &expert)| {
+            let c = *confidence.get(e)?;
+            c.is_finite().then_some((c, expert))
+        })
+        .collect();
+    (!ranks.is_empty()).then(|| crate::filter::fusion::posterior_threshold(&ranks).0)
 }
 
 /// An episode-level confusion matrix of a selection against ground-truth expert labels.
@@ -552,6 +586,32 @@ mod tests {
         assert_eq!(queue, [2, 4, 1, 0, 3]);
         // Without spreads, by the distance alone.
         assert_eq!(review_queue(&score, None, 0.5, &reviewed), [1, 2, 4, 0, 3]);
+    }
+
+    #[test]
+    fn the_labels_threshold_lies_between_the_reviewed_classes() {
+        let score = [0.1, 0.3, 0.45, 0.62, 0.8, f64::NAN];
+        let mut reviewed = Overrides::new();
+        assert_eq!(labels_threshold(&score, &reviewed), None);
+        // An unscored reviewed episode says nothing about the threshold.
+        reviewed.insert(5, true);
+        assert_eq!(labels_threshold(&score, &reviewed), None);
+        reviewed.insert(2, false);
+        reviewed.insert(3, true);
+        let theta = labels_threshold(&score, &reviewed).unwrap();
+        assert!(theta > 0.45 && theta < 0.62, "{theta}");
+        // A non-expert high up pulls it up.
+        reviewed.insert(4, false);
+        let higher = labels_threshold(&score, &reviewed).unwrap();
+        assert!(higher > theta, "{higher} vs {theta}");
+        // The queue centres there on a fused rank only, and on theta_conf before any label.
+        assert_eq!(
+            review_centre(&score, Statistic::Fused, &reviewed, 0.5),
+            higher
+        );
+        assert_eq!(review_centre(&score, Statistic::Min, &reviewed, 0.01), 0.01);
+        let none = Overrides::new();
+        assert_eq!(review_centre(&score, Statistic::Fused, &none, 0.5), 0.5);
     }
 
     #[test]

@@ -7,6 +7,7 @@ use egui::{Color32, RichText, Ui};
 use sift::export::ExportFormat;
 use sift::filter::Statistic;
 use sift::selection::ScoreAxis;
+use sift::workspace::short_decimal;
 
 use super::state::{AppState, Colouring, Command, Level};
 
@@ -303,8 +304,13 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
                 out.push(Command::UndoReview);
             }
         });
+        let around = state
+            .review
+            .centre
+            .map(|c| format!(" around {}", short_decimal(c, 3)))
+            .unwrap_or_default();
         ui.weak(format!(
-            "{} in the queue, asked {}",
+            "{} in the queue{around}, asked {}",
             state.review.queue.len(),
             state.review_rule()
         ));
@@ -325,8 +331,8 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
                 .on_hover_text(
                     "Run the filter form's recipe with the review labels: reviewed experts are \
                      positives and reviewed non-experts negatives in every turn, each reviewed \
-                     episode selects itself, and they choose the fused rank's classifier \
-                     weight",
+                     episode selects itself, and they set the fused rank's threshold (the \
+                     share of experts they imply)",
                 )
                 .clicked()
             {

@@ -386,6 +386,9 @@ pub struct ReviewState {
     pub skipped: std::collections::BTreeSet<usize>,
     /// Label changes and skips, oldest first (U undoes the last).
     pub history: Vec<ReviewStep>,
+    /// The score the queue is ordered around ([`sift::selection::review_centre`]); `None`
+    /// without scores.
+    pub centre: Option<f64>,
 }
 
 /// Everything the views render.
@@ -477,6 +480,7 @@ impl AppState {
     pub fn refresh_review_queue(&mut self) {
         let Some(data) = &self.data else {
             self.review.queue.clear();
+            self.review.centre = None;
             return;
         };
         let mut asked = data.reviewed.clone();
@@ -488,9 +492,13 @@ impl AppState {
                     .uncertainty
                     .as_deref()
                     .filter(|_| data.filter.as_ref().map(|f| f.statistic) == Some(data.statistic));
-                sift::selection::review_queue(c, uncertainty, self.theta, &asked)
+                let centre =
+                    sift::selection::review_centre(c, data.statistic, &data.reviewed, self.theta);
+                self.review.centre = Some(centre);
+                sift::selection::review_queue(c, uncertainty, centre, &asked)
             }
             None => {
+                self.review.centre = None;
                 let q = sift::filter::fusion::quantiles(&data.returns);
                 sift::selection::review_queue(&q, None, 0.5, &asked)
             }

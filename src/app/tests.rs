@@ -412,6 +412,9 @@ fn the_review_keys_label_skip_and_undo_and_write_the_file() {
     assert_eq!(data.reviewed.len(), 2);
     assert!(!data.reviewed.contains_key(&third));
     assert!(!h.state().state.review.queue.contains(&third));
+    // The shipped result's mean p is no quantile: the labels do not move the queue's centre.
+    assert_ne!(data.statistic, sift::filter::Statistic::Fused);
+    assert_eq!(h.state().state.review.centre, Some(h.state().state.theta));
     let mut lines: Vec<String> = std::fs::read_to_string(&review)
         .unwrap()
         .lines()
@@ -621,7 +624,8 @@ fn a_filter_run_from_the_app_updates_the_views_per_turn() {
 
 #[test]
 fn the_default_recipe_shows_its_fused_rank_uncertainty_and_diagnostics() {
-    let mut h = loaded_sample();
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = loaded_sample_reviewing(&dir.path().join("sample.review.csv"));
     let mut form = h.state().state.filter_form.clone();
     assert_eq!(
         form.recipe,
@@ -655,6 +659,38 @@ fn the_default_recipe_shows_its_fused_rank_uncertainty_and_diagnostics() {
     h.run_steps(2);
     let app = h.state();
     assert_eq!(app.state.table.sort, super::state::SortColumn::Uncertainty);
+    // Review on the fused rank: a label moves the queue's centre to the cut the labels imply
+    // (where the retrained filter will put it), and the queue orders around it.
+    h.get_by_label("Start review").click();
+    h.run_steps(2);
+    assert_eq!(h.state().state.review.centre, Some(h.state().state.theta));
+    h.key_press(egui::Key::N);
+    h.run_steps(2);
+    let state = &h.state().state;
+    let data = state.data.as_ref().unwrap();
+    let c = data.confidence.as_ref().unwrap();
+    let u = data.uncertainty.as_ref().unwrap();
+    let centre = sift::selection::labels_threshold(c, &data.reviewed).unwrap();
+    assert!(
+        centre > state.theta,
+        "a non-expert near the cut moves it up"
+    );
+    assert_eq!(state.review.centre, Some(centre));
+    let margin = |e: usize| (c[e] - centre).abs() / (u[e] + 0.01);
+    assert!(
+        state
+            .review
+            .queue
+            .windows(2)
+            .all(|w| margin(w[0]) <= margin(w[1]))
+    );
+    assert!(
+        h.query_by_label_contains(&format!(
+            "in the queue around {}",
+            sift::workspace::short_decimal(centre, 3)
+        ))
+        .is_some()
+    );
 }
 
 #[cfg(feature = "rerun")]

@@ -113,7 +113,7 @@ pub struct FilterArgs {
     recipe: RecipeArg,
     /// The classifier's weight in the fused rank the default selects by, in [0, 1]; the
     /// return's is 1 minus it (default: 0.5 on push, 0.25 on lift, where the return separates
-    /// better than the per-step classifier). With review labels, the labels choose it.
+    /// better than the per-step classifier). Review labels keep it and set the threshold.
     #[arg(long)]
     classifier_weight: Option<f64>,
     /// theta_conf of the loop (default: the recipe's: robust and sift 0.01 on the min p, paper
@@ -134,9 +134,8 @@ pub struct FilterArgs {
     /// The analyst's review labels (`episode,is_expert`; a subset of a labels file will do):
     /// reviewed experts are positives and reviewed non-experts real negatives in every turn,
     /// each reviewed episode's selection is its label, and with the default recipe the labels
-    /// choose the fused rank's classifier weight and its threshold (the share of experts they
-    /// imply, instead of half). Default: `<stem>.review.csv` beside the dataset, when it
-    /// exists.
+    /// set the fused rank's threshold (the share of experts they imply, instead of half).
+    /// Default: `<stem>.review.csv` beside the dataset, when it exists.
     #[arg(long, conflicts_with = "no_review")]
     review: Option<PathBuf>,
     /// Ignore the review file beside the dataset.

@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use sift::filter::{self, ReviewLabels};
-use sift::selection::{Confusion, Overrides, review_queue};
+use sift::selection::{Confusion, Overrides, review_centre, review_queue};
 use sift::workspace::{FilterOptions, OpenRequest, ResultChoice, ReviewChoice, Workspace};
 
 use super::common::DatasetArgs;
@@ -23,7 +23,8 @@ use super::filter::RecipeArg;
 /// Which episodes the simulated analyst is asked about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum OrderArg {
-    /// The review queue: closest to the threshold in units of uncertainty (the app's).
+    /// The review queue (the app's): closest to the cut the labels so far imply, moved by every
+    /// answer, in units of uncertainty.
     Queue,
     /// A seeded random order of the unreviewed episodes (the control).
     Random,
@@ -128,23 +129,28 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
             break;
         }
         let ask = (budget - reviewed.len()).min(args.per_round);
-        let asked: Vec<usize> = match args.order {
-            OrderArg::Queue => {
-                let score: Vec<f64> = result
-                    .episodes
+        let score: Vec<f64> = result
+            .episodes
+            .iter()
+            .map(|e| e.statistic(result.statistic))
+            .collect();
+        let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
+        for _ in 0..ask {
+            let next = match args.order {
+                OrderArg::Queue => {
+                    // The analyst answers one at a time: the queue's centre moves with each.
+                    let centre =
+                        review_centre(&score, result.statistic, &reviewed, result.theta_conf);
+                    review_queue(&score, Some(&uncertainty), centre, &reviewed)
+                        .first()
+                        .copied()
+                }
+                OrderArg::Random => random_order
                     .iter()
-                    .map(|e| e.statistic(result.statistic))
-                    .collect();
-                let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
-                review_queue(&score, Some(&uncertainty), result.theta_conf, &reviewed)
-            }
-            OrderArg::Random => random_order
-                .iter()
-                .copied()
-                .filter(|e| !reviewed.contains_key(e))
-                .collect(),
-        };
-        for e in asked.into_iter().take(ask) {
+                    .copied()
+                    .find(|e| !reviewed.contains_key(e)),
+            };
+            let Some(e) = next else { break };
             let score = &result.episodes[e];
             eprintln!(
                 "  asks episode {e}: score {:.3} +- {:.3}, selected {}, expert {}",

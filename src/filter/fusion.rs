@@ -127,11 +127,11 @@ pub fn weighted_fused_quantiles(
 /// The classifier's weight of the unreviewed fusion.
 pub const EQUAL_WEIGHT: f64 = 0.5;
 
-/// The classifier weights a review chooses among: 0 (the return alone) to 1 (the classifier
-/// alone) in steps of 0.1.
+/// The classifier weights [`ReviewThreshold::TopHalf`] and [`ReviewThreshold::FromLabels`]
+/// choose among: 0 (the return alone) to 1 (the classifier alone) in steps of 0.1.
 pub const CLASSIFIER_WEIGHTS: [f64; 11] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
 
-/// The fusion an analyst's labels choose.
+/// The fusion an analyst's labels imply: the threshold, and the weight it is on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Calibration {
     /// The classifier's weight in the fused rank (the return's is 1 minus it).
@@ -165,8 +165,8 @@ pub enum ReviewThreshold {
     /// Wherever the fewest reviewed episodes fall on the wrong side.
     FromLabels,
     /// The posterior mean of the threshold given the reviewed episodes' labels and fused
-    /// quantiles ([`posterior_threshold`]): labels near the cut that are all on one side move it
-    /// well past them, mixed labels keep it where they mix.
+    /// quantiles ([`posterior_threshold`]) under the recipe's weight: labels near the cut that
+    /// are all on one side move it well past them, mixed labels keep it where they mix.
     Posterior,
 }
 
@@ -223,14 +223,17 @@ pub fn posterior_threshold(reviewed: &[(f64, bool)]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// The weight (and, with [`ReviewThreshold::FromLabels`], the threshold) of the fused rank
-/// that agree best with the reviewed episodes (`(index, is_expert)`, indices into `returns`):
-/// the fewest reviewed episodes on the wrong side, then the fewest (reviewed expert, reviewed
-/// non-expert) pairs in the wrong order, then the least change from the unreviewed fusion
+/// The fusion the reviewed episodes (`(index, is_expert)`, indices into `returns`) imply.
+/// With [`ReviewThreshold::Posterior`] (the default recipe's) the weight stays
+/// `default_weight` and the threshold is [`posterior_threshold`] of the reviewed episodes'
+/// quantiles under it. With the other rules the labels choose the weight (and, with
+/// [`ReviewThreshold::FromLabels`], the threshold) that agree best with them: the fewest
+/// reviewed episodes on the wrong side, then the fewest (reviewed expert, reviewed non-expert)
+/// pairs in the wrong order, then the least change from the unreviewed fusion
 /// (`default_weight`, the top half), so labels that the default already gets right change
-/// nothing. The weights tried are [`CLASSIFIER_WEIGHTS`] and `default_weight`.
-/// Reviewed episodes are few and near the threshold (the review queue asks those), so they say
-/// which evidence to trust there; they select themselves anyway.
+/// nothing; the weights tried are [`CLASSIFIER_WEIGHTS`] and `default_weight`.
+/// Reviewed episodes are few and near the threshold (the review queue asks those); they select
+/// themselves anyway.
 pub fn calibrate(
     returns: &[f64],
     classifier: &[f64],
@@ -245,18 +248,26 @@ pub fn calibrate(
         theta_sd: None,
     };
     let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
-    // The reviewed episodes' quantiles under the best weight so far (the posterior's input).
+    // The reviewed episodes' quantiles under the weight (the posterior's input).
     let mut best_on_ranks: Vec<(f64, bool)> = Vec::new();
     let reviewed: Vec<(usize, bool)> = reviewed
         .iter()
         .copied()
         .filter(|&(e, _)| e < returns.len())
         .collect();
-    let mut weights = CLASSIFIER_WEIGHTS.to_vec();
-    if !weights.contains(&default_weight) {
-        weights.push(default_weight);
-        weights.sort_by(f64::total_cmp);
-    }
+    // Where the labels set the threshold they do not choose the weight: ten labels near the
+    // cut pick a weight that separates them, not one that ranks the rest better (docs/RESULTS.md,
+    // "The recipe's weight and a queue that follows the labels").
+    let weights = if threshold == ReviewThreshold::Posterior {
+        vec![default_weight]
+    } else {
+        let mut weights = CLASSIFIER_WEIGHTS.to_vec();
+        if !weights.contains(&default_weight) {
+            weights.push(default_weight);
+            weights.sort_by(f64::total_cmp);
+        }
+        weights
+    };
     for &w in &weights {
         let q = weighted_fused_quantiles(returns, classifier, w);
         // Pairs of a reviewed expert and a reviewed non-expert that this weight orders wrong.
@@ -302,7 +313,7 @@ pub fn calibrate(
         }
     }
     if threshold == ReviewThreshold::Posterior && !reviewed.is_empty() {
-        // The weight as the top half chose it; the threshold from the labels on its ranks.
+        // The threshold from the labels on the recipe's ranks.
         let (theta, sd) = posterior_threshold(&best_on_ranks);
         best.theta = theta;
         best.theta_sd = Some(sd);
@@ -621,7 +632,7 @@ mod tests {
     }
 
     #[test]
-    fn posterior_calibration_keeps_the_top_halfs_weight_and_moves_the_threshold() {
+    fn posterior_calibration_keeps_the_recipes_weight_and_moves_the_threshold() {
         let returns: Vec<f64> = (0..40).map(f64::from).collect();
         let classifier = rank_scores(&returns);
         // Non-experts reviewed just above the median: the cut goes above them.
@@ -652,6 +663,23 @@ mod tests {
         assert_eq!(c.errors, 0);
         assert!(c.theta_sd.is_some_and(|sd| sd > 0.0 && sd < 0.2), "{c:?}");
         assert_eq!(c.expert_share(), Some(1.0 - c.theta));
+        // A classifier that ranks backwards: the top half's search drops it to fit the labels,
+        // the posterior keeps the recipe's weight and sets the threshold on its ranks.
+        let backwards: Vec<f64> = classifier.iter().map(|p| 1.0 - p).collect();
+        let labels = [(5, false), (10, false), (30, true), (35, true)];
+        let searched = calibrate(&returns, &backwards, &labels, ReviewThreshold::TopHalf, 0.6);
+        let kept = calibrate(
+            &returns,
+            &backwards,
+            &labels,
+            ReviewThreshold::Posterior,
+            0.6,
+        );
+        assert!(searched.classifier_weight < 0.5, "{searched:?}");
+        assert_eq!(kept.classifier_weight, 0.6);
+        let q = weighted_fused_quantiles(&returns, &backwards, 0.6);
+        let ranks: Vec<(f64, bool)> = labels.iter().map(|&(e, x)| (q[e], x)).collect();
+        assert_eq!(kept.theta, posterior_threshold(&ranks).0);
         assert_eq!(fixed.expert_share(), None, "the top half implies no share");
     }
 
