@@ -635,8 +635,9 @@ fn a_review_file_is_honoured_and_recorded() {
     assert_eq!(c["theta"], r["theta_conf"], "{c}");
     assert!(c["theta_sd"].as_f64().is_some_and(|sd| sd > 0.0), "{c}");
     assert!(
-        stdout.contains("review labels: classifier weight")
-            && stdout.contains("% of the episodes expert"),
+        stdout.contains("review labels: theta ")
+            && stdout
+                .contains("% of the episodes expert) on the fused rank with classifier weight 0.5"),
         "{stdout}"
     );
     let ep = |e: usize| &r["episodes"][e];

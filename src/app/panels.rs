@@ -248,8 +248,9 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
                 _ => String::new(),
             };
             format!(
-                " (they set the classifier's weight {:.1}, theta {:.3}{sure})",
-                c.classifier_weight, c.theta
+                " (they set theta {:.3}{sure}, on the classifier weight {})",
+                c.theta,
+                short_decimal(c.classifier_weight, 2)
             )
         });
         ui.weak(format!(

@@ -432,19 +432,20 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// What the review labels chose, in words: the weight, the threshold and, where the labels set
-/// it, how sure they are and the share of experts it implies.
+/// What the review labels chose, in words: the threshold and, where the labels set it, how
+/// sure they are and the share of experts it implies; the weight of the rank it is on.
 pub(crate) fn calibration_line(c: &sift::filter::fusion::Calibration) -> String {
-    let mut line = format!(
-        "review labels: classifier weight {:.1}, theta {:.3}",
-        c.classifier_weight, c.theta
-    );
+    let mut line = format!("review labels: theta {:.3}", c.theta);
     if let (Some(sd), Some(share)) = (c.theta_sd, c.expert_share()) {
         line.push_str(&format!(
             " +- {sd:.3} (about {:.0} % of the episodes expert)",
             100.0 * share
         ));
     }
-    line.push_str(&format!(", {} reviewed on the wrong side", c.errors));
+    line.push_str(&format!(
+        " on the fused rank with classifier weight {}, {} reviewed on the wrong side",
+        sift::workspace::short_decimal(c.classifier_weight, 2),
+        c.errors
+    ));
     line
 }
