@@ -247,27 +247,35 @@ pub fn calibrate(
         errors: 0,
         theta_sd: None,
     };
-    let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
-    // The reviewed episodes' quantiles under the weight (the posterior's input).
-    let mut best_on_ranks: Vec<(f64, bool)> = Vec::new();
     let reviewed: Vec<(usize, bool)> = reviewed
         .iter()
         .copied()
         .filter(|&(e, _)| e < returns.len())
         .collect();
-    // Where the labels set the threshold they do not choose the weight: ten labels near the
-    // cut pick a weight that separates them, not one that ranks the rest better (docs/RESULTS.md,
-    // "The recipe's weight and a queue that follows the labels").
-    let weights = if threshold == ReviewThreshold::Posterior {
-        vec![default_weight]
-    } else {
-        let mut weights = CLASSIFIER_WEIGHTS.to_vec();
-        if !weights.contains(&default_weight) {
-            weights.push(default_weight);
-            weights.sort_by(f64::total_cmp);
+    if threshold == ReviewThreshold::Posterior {
+        // Where the labels set the threshold they do not choose the weight: ten labels near
+        // the cut pick a weight that separates them, not one that ranks the rest better
+        // (docs/RESULTS.md, "The recipe's weight and a queue that follows the labels").
+        if reviewed.is_empty() {
+            return best;
         }
-        weights
-    };
+        let q = weighted_fused_quantiles(returns, classifier, default_weight);
+        let ranks: Vec<(f64, bool)> = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
+        let (theta, sd) = posterior_threshold(&ranks);
+        best.theta = theta;
+        best.theta_sd = Some(sd);
+        best.errors = ranks
+            .iter()
+            .filter(|&&(q, expert)| (q >= theta) != expert)
+            .count();
+        return best;
+    }
+    let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
+    let mut weights = CLASSIFIER_WEIGHTS.to_vec();
+    if !weights.contains(&default_weight) {
+        weights.push(default_weight);
+        weights.sort_by(f64::total_cmp);
+    }
     for &w in &weights {
         let q = weighted_fused_quantiles(returns, classifier, w);
         // Pairs of a reviewed expert and a reviewed non-expert that this weight orders wrong.
@@ -283,8 +291,8 @@ pub fn calibrate(
             .sum::<usize>();
         // A threshold at 0.5 or at any episode's quantile (the ones that change a selection).
         let mut thetas: Vec<f64> = match threshold {
-            ReviewThreshold::TopHalf | ReviewThreshold::Posterior => vec![0.5],
             ReviewThreshold::FromLabels => q.iter().copied().chain([0.5]).collect(),
+            ReviewThreshold::TopHalf | ReviewThreshold::Posterior => vec![0.5],
         };
         thetas.sort_by(f64::total_cmp);
         thetas.dedup();
@@ -306,21 +314,8 @@ pub fn calibrate(
                     theta_sd: None,
                 };
                 best_key = key;
-                if threshold == ReviewThreshold::Posterior {
-                    best_on_ranks = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
-                }
             }
         }
-    }
-    if threshold == ReviewThreshold::Posterior && !reviewed.is_empty() {
-        // The threshold from the labels on the recipe's ranks.
-        let (theta, sd) = posterior_threshold(&best_on_ranks);
-        best.theta = theta;
-        best.theta_sd = Some(sd);
-        best.errors = best_on_ranks
-            .iter()
-            .filter(|&&(q, expert)| (q >= theta) != expert)
-            .count();
     }
     best
 }
