@@ -437,6 +437,22 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
         "Of the episodes, the fraction that each classifier of the last two turns, on its own, \
          selects or leaves out alike: the selection's reproducibility with another seed",
     );
+    if let Some(share) = &d.share {
+        let curve: Vec<String> = share
+            .curve
+            .iter()
+            .map(|p| format!("{:.0} %: {:.2}", 100.0 * p.share, p.consistency))
+            .collect();
+        ui.label(sift::workspace::share_sentence(share))
+            .on_hover_text(format!(
+                "For each candidate share, the top of the fused ranking labelled expert and the \
+                 rest not, and classifiers cross-fitted by episode measured by their AUC against \
+                 that split ({}). The split at the true share is the one learnt best where the \
+                 classifier tells the classes apart; the fit of that curve gives the share and \
+                 the separation",
+                curve.join(", ")
+            ));
+    }
     let mut notes = vec![format!(
         "{} episode(s) within one uncertainty of theta",
         d.unstable
@@ -525,6 +541,13 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                         f.classifier_weight = Some(w);
                     }
                 });
+                ui.checkbox(&mut f.estimate_share, "measure the expert share")
+                    .on_hover_text(
+                        "Instead of the top half: classifiers trained on splits of the fused \
+                         rank (top 20 % to 80 %); the split they learn best is the share, and \
+                         the cut goes there where they separate the classes well enough. 14 \
+                         more classifiers: slower",
+                    );
             }
             ui.horizontal(|ui| {
                 let label = ui.label("epochs");

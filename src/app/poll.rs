@@ -138,6 +138,17 @@ fn filter_progress(p: Progress, statistic: sift::filter::Statistic) -> Command {
             ),
             Some((epoch + 1) as f32 / epochs.max(1) as f32),
         ),
+        Progress::ShareCheck {
+            candidate,
+            candidates,
+        } => Command::JobStatus(
+            JobKind::Filter,
+            format!(
+                "measuring the expert share: split {}/{candidates}",
+                candidate + 1
+            ),
+            Some(candidate as f32 / candidates.max(1) as f32),
+        ),
         Progress::TurnDone {
             turn,
             n_selected,

@@ -231,6 +231,8 @@ pub struct FilterForm {
     pub max_growth: Option<f64>,
     /// The classifier's weight in the fused rank (`None`: the recipe's for the data's task).
     pub classifier_weight: Option<f64>,
+    /// Measure the expert share and cut there instead of the top half (the fused recipe).
+    pub estimate_share: bool,
     /// Seed.
     pub seed: u64,
 }
@@ -260,6 +262,7 @@ impl FilterForm {
             statistic: config.statistic,
             max_growth: config.max_growth,
             classifier_weight: None,
+            estimate_share: config.estimate_share,
             seed: config.seed,
         }
     }
@@ -295,6 +298,7 @@ impl FilterForm {
             }),
             max_growth: Some(self.max_growth),
             classifier_weight: self.classifier_weight,
+            estimate_share: Some(self.estimate_share),
             ..FilterOptions::default()
         }
     }

@@ -116,6 +116,13 @@ pub struct FilterArgs {
     /// better than the per-step classifier). Review labels keep it and set the threshold.
     #[arg(long)]
     classifier_weight: Option<f64>,
+    /// Measure the expert share instead of assuming half: classifiers trained on candidate
+    /// splits of the fused rank (top 20 % ... 80 %, cross-fitted by episode); the split they
+    /// learn best is the share, and the cut goes there where they separate the classes well
+    /// enough (push: yes; lift: no, the top half stays). 14 more classifiers: about 2 to 10
+    /// times the run's time on 40-120 episodes (docs/RESULTS.md).
+    #[arg(long)]
+    estimate_share: bool,
     /// theta_conf of the loop (default: the recipe's: robust and sift 0.01 on the min p, paper
     /// 0.96 push / 0.95 lift on the mean p). robust then selects the top half by the fused rank
     /// whatever the loop's theta.
@@ -257,6 +264,7 @@ impl FilterArgs {
             folds: self.folds,
             precision: Some(self.precision.into()),
             classifier_weight: self.classifier_weight,
+            estimate_share: self.estimate_share.then_some(true),
         }
     }
 }
@@ -305,6 +313,14 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
             bar.set_position(epoch as u64 + 1);
             bar.set_message(format!("loss {loss:.4}"));
         }
+        Progress::ShareCheck {
+            candidate,
+            candidates,
+        } => {
+            bar.set_length(candidates as u64);
+            bar.set_position(candidate as u64);
+            bar.set_message("measuring the expert share".to_string());
+        }
         Progress::TurnDone {
             turn,
             n_selected,
@@ -351,6 +367,9 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         Some(c) => outln!("{}", calibration_line(&c)),
         // The one assumption the label-free default cannot check (docs/RESULTS.md: no
         // label-free estimate of the share measured good enough to move the cut).
+        None if let Some(share) = result.diagnostics.as_ref().and_then(|d| d.share.as_ref()) => {
+            outln!("{}", sift::workspace::share_sentence(share));
+        }
         None if result.fused_classifier_weight().is_some() && result.theta_conf == 0.5 => outln!(
             "the top half assumes about half the episodes are expert: review a few near the cut \
              (the app's Review mode, or --review FILE) and the labels set it"

@@ -347,6 +347,12 @@ pub struct FilterConfig {
     /// 0.5, the equal sum.
     #[serde(default = "default_classifier_weight")]
     pub classifier_weight: f64,
+    /// After the fusion and without review labels, measure the expert share from the
+    /// classifier's self-consistency ([`crate::filter::share`]) and cut the fused ranking
+    /// there where the classifier separates well enough; the top half otherwise. Files
+    /// written before it existed: no (the top half).
+    #[serde(default)]
+    pub estimate_share: bool,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
     /// Arithmetic of the classifier's matrix products (bf16 operands on AMX, f32 sums; results
@@ -384,6 +390,7 @@ impl FilterConfig {
             folds: 1,
             final_fusion: false,
             classifier_weight: EQUAL_WEIGHT,
+            estimate_share: false,
             seed: 0,
             precision: Precision::Bf16,
         }

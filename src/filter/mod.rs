@@ -13,6 +13,7 @@
 pub mod config;
 pub mod fusion;
 pub mod run;
+pub mod share;
 
 pub use config::{
     EpochSize, FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold,

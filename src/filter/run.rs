@@ -13,6 +13,7 @@ use super::fusion::{
     Calibration, Fit, ReviewThreshold, ViewSeparation, calibrate, rank_scores, standardise,
     weighted_fused_quantiles,
 };
+use super::share::{CANDIDATE_SHARES, ShareEstimate, SharePoint, auc, fit_share};
 use crate::dataset::Dataset;
 use crate::dataset::stats::episode_stats;
 use crate::error::{Result, SiftError};
@@ -38,6 +39,14 @@ pub enum Progress {
         epochs: usize,
         /// Mean training loss of the epoch.
         loss: f64,
+    },
+    /// The expert share is being measured ([`super::share`]): candidate split `candidate` of
+    /// `candidates` (from 0) is being trained.
+    ShareCheck {
+        /// Candidate index from 0.
+        candidate: usize,
+        /// Candidate splits in all.
+        candidates: usize,
     },
     /// A turn finished: its scores and selection.
     TurnDone {
@@ -216,6 +225,11 @@ pub struct Diagnostics {
     /// the default then fuses the return with the first turn's classifier.
     #[serde(default)]
     pub drifted: bool,
+    /// The expert share measured from the classifier's self-consistency ([`super::share`]),
+    /// when the recipe measures it and no labels set the cut; its `used` says whether the cut
+    /// stands on it. Absent otherwise (and in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub share: Option<ShareEstimate>,
 }
 
 /// An analyst's labels for a run: reviewed experts are positives in every turn, reviewed
@@ -608,6 +622,21 @@ fn train_member(
     cancel: &AtomicBool,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<(Vec<f32>, f64)> {
+    let (net, loss) = train_classifier(ds, config, sampler, (seed, None), turn, cancel, progress)?;
+    Ok((score_transitions(&net, ds), loss))
+}
+
+/// Trains one fresh classifier (seeded; at most `max_steps` steps when given, the config's
+/// epochs otherwise); returns it and the last epoch's mean loss.
+fn train_classifier(
+    ds: &Dataset,
+    config: &FilterConfig,
+    sampler: &Sampler<'_>,
+    (seed, max_steps): (u64, Option<usize>),
+    turn: usize,
+    cancel: &AtomicBool,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(ConcatNet, f64)> {
     let Sampler {
         pos_rows,
         other_rows,
@@ -632,7 +661,9 @@ fn train_member(
         .epoch_size
         .steps(pos_rows.len(), batch)
         .max(config.min_steps_per_turn.div_ceil(epochs));
-    let total_steps = epochs * steps_per_epoch;
+    let total_steps = max_steps.map_or(epochs * steps_per_epoch, |m| {
+        (epochs * steps_per_epoch).min(m.max(1))
+    });
     // The positives are reshuffled once per pass over them; a pass is one epoch or two.
     let steps_per_pass = steps_per_epoch * config.epoch_size.epochs_per_pass();
     // When every negative keeps a positive state (the winners' kinds, the default), negative
@@ -746,8 +777,7 @@ fn train_member(
             });
         }
     }
-    let p = score_transitions(&net, ds);
-    Ok((p, last_loss))
+    Ok((net, last_loss))
 }
 
 /// Runs the filter on `ds`. `cancel` is polled every training step; `progress` hears each turn
@@ -959,6 +989,125 @@ fn held_out_view(
         }
     }
     Ok(view)
+}
+
+/// At most this many episodes take part in the share check (a stratified sample of the fused
+/// ranking beyond it): 240 episodes put at least 48 on either side of every candidate split,
+/// and keep the check's cost bounded at full scale.
+const SHARE_CHECK_EPISODES: usize = 240;
+/// Folds of the share check's cross-fitting.
+const SHARE_CHECK_FOLDS: usize = 2;
+/// Training steps of each share-check classifier at most (the loop's own turns run 200 to a
+/// few thousand): 7 candidates x 2 folds of them cost about as much as two of the loop's
+/// turns on the 40-120-episode sets, and a bounded time at full scale.
+const SHARE_CHECK_MAX_STEPS: usize = 400;
+
+/// The share check ([`super::share`]): for each candidate share, the top of the fused ranking
+/// labelled expert and the rest not, classifiers cross-fitted by episode over
+/// [`SHARE_CHECK_FOLDS`] folds (each episode scored by the one that did not train on it), and
+/// their ranking AUC against the candidate labels; then the fit.
+fn share_check(
+    ds: &Dataset,
+    config: &FilterConfig,
+    scores: &[EpisodeScore],
+    sampling: &Sampling<'_>,
+    cancel: &AtomicBool,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<ShareEstimate> {
+    let fused: Vec<f64> = scores
+        .iter()
+        .map(|s| s.statistic(Statistic::Fused))
+        .collect();
+    // The episodes by fused rank, best first; beyond the cap every k-th of them, which keeps
+    // the ranking's shares.
+    let mut by_rank: Vec<usize> = (0..fused.len()).collect();
+    by_rank.sort_by(|&a, &b| fused[b].total_cmp(&fused[a]).then(a.cmp(&b)));
+    let stride = by_rank.len().div_ceil(SHARE_CHECK_EPISODES).max(1);
+    let sample: Vec<usize> = by_rank.iter().copied().step_by(stride).collect();
+    let n = sample.len();
+    if n < 2 * CANDIDATE_SHARES.len() {
+        return Ok(fit_share(&[]));
+    }
+    let fold = deal_folds(n, SHARE_CHECK_FOLDS, config.seed ^ 0x5A4E_C4EC);
+    let mut points = Vec::with_capacity(CANDIDATE_SHARES.len());
+    let mut quiet = |_: Progress| {};
+    for (c, &share) in CANDIDATE_SHARES.iter().enumerate() {
+        progress(Progress::ShareCheck {
+            candidate: c,
+            candidates: CANDIDATE_SHARES.len(),
+        });
+        // Sample positions 0..k (the best k) are the candidate experts.
+        let k = ((share * n as f64).round() as usize).clamp(1, n - 1);
+        let is_expert: Vec<bool> = (0..n).map(|i| i < k).collect();
+        let mut mean_p = vec![0.0; n];
+        let mut min_p = vec![0.0; n];
+        for f in 0..SHARE_CHECK_FOLDS {
+            let trains_on = |i: usize| fold[i] != f;
+            let pos_rows = rows_of(
+                ds,
+                (0..n)
+                    .filter(|&i| is_expert[i] && trains_on(i))
+                    .map(|i| sample[i]),
+            );
+            let neg_rows = rows_of(
+                ds,
+                (0..n)
+                    .filter(|&i| !is_expert[i] && trains_on(i))
+                    .map(|i| sample[i]),
+            );
+            if pos_rows.is_empty() || neg_rows.is_empty() {
+                continue;
+            }
+            let seed = config
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add(0x5A4E_0000 + (c * SHARE_CHECK_FOLDS + f) as u64);
+            let (mut net, _) = train_classifier(
+                ds,
+                config,
+                &Sampler {
+                    pos_rows: &pos_rows,
+                    other_rows: &neg_rows,
+                    neg_rows: &neg_rows,
+                    low: sampling.low,
+                    high: sampling.high,
+                    mix: sampling.mix,
+                },
+                (seed, Some(SHARE_CHECK_MAX_STEPS)),
+                config.max_turns,
+                cancel,
+                &mut quiet,
+            )?;
+            for i in (0..n).filter(|&i| !trains_on(i)) {
+                let (mean, min) = episode_mean_min(&mut net, ds, sample[i]);
+                mean_p[i] = mean;
+                min_p[i] = min;
+            }
+        }
+        points.push(SharePoint {
+            share,
+            consistency: (auc(&mean_p, &is_expert) + auc(&min_p, &is_expert)) / 2.0,
+        });
+    }
+    Ok(fit_share(&points))
+}
+
+/// The mean and the minimum of p(expert) over one episode's steps under `net` (eval mode).
+fn episode_mean_min(net: &mut ConcatNet, ds: &Dataset, episode: usize) -> (f64, f64) {
+    let rows = ds.episodes()[episode].rows();
+    let (d, w) = (ds.obs_dim(), ds.action_dim());
+    let n = rows.len();
+    let mut p = vec![0.0f32; n];
+    let logits = net.forward(
+        &ds.observations()[rows.start * d..rows.end * d],
+        &ds.actions()[rows.start * w..rows.end * w],
+        n,
+        Mode::Eval,
+    );
+    loss::softmax_probability(logits, 2, 1, &mut p);
+    let mean = p.iter().map(|&v| f64::from(v)).sum::<f64>() / n.max(1) as f64;
+    let min = p.iter().copied().fold(f32::INFINITY, f32::min);
+    (mean, if n == 0 { 0.0 } else { f64::from(min) })
 }
 
 /// How many of the least confident episodes serve as real negatives.
@@ -1269,6 +1418,7 @@ fn run_on_pool(
     // turn's classifier, which learnt the seed alone, is fused with the return instead.
     let drifted = agreement < MIN_AGREEMENT;
     let mut calibration = None;
+    let mut share_estimate = None;
     if config.final_fusion && statistic != Statistic::Fused {
         if drifted && let Some(first) = first_turn.take() {
             recent_models = vec![first.clone()];
@@ -1317,6 +1467,25 @@ fn run_on_pool(
                 s.fused = Some(q);
             }
             calibration = Some(c);
+        } else if config.estimate_share {
+            // No labels: the classifier's self-consistency says how many are expert, where it
+            // separates the classes well enough to say it; otherwise the top half.
+            let estimate = share_check(
+                ds,
+                config,
+                &scores,
+                &Sampling {
+                    mix,
+                    low: &low,
+                    high: &high,
+                },
+                cancel,
+                progress,
+            )?;
+            if estimate.used {
+                theta = 1.0 - estimate.share;
+            }
+            share_estimate = Some(estimate);
         }
         stability = set_uncertainty(
             &mut scores,
@@ -1335,6 +1504,7 @@ fn run_on_pool(
     diagnostics.stalled = stalled;
     diagnostics.drifted = drifted;
     diagnostics.stability = stability;
+    diagnostics.share = share_estimate;
     let episodes = scores;
     let offset = |v: Vec<usize>| v.into_iter().map(|e| e + first).collect();
     let result = FilterResult {
@@ -1417,6 +1587,7 @@ fn diagnostics(
         stalled: false,
         drifted: false,
         stability: 1.0,
+        share: None,
     }
 }
 
@@ -1704,6 +1875,55 @@ mod tests {
         let outcome = run(&ds, &one, &AtomicBool::new(false), &mut |_| {}).unwrap();
         assert_eq!(outcome.step_probabilities.len(), ds.n_transitions());
         assert_eq!(outcome.result.turns.len(), 1);
+    }
+
+    #[test]
+    fn the_share_check_cuts_at_the_share_its_classifiers_learn_best() {
+        // 14 of 40 episodes expert, their actions a function of the state: the split at the
+        // top 35 % is the one a classifier learns, and the cut goes there, not at the half.
+        let (ds, expert) = by_construction();
+        let config = FilterConfig {
+            estimate_share: true,
+            ..fusion_config()
+        };
+        let mut checks = 0;
+        let r = run(&ds, &config, &AtomicBool::new(false), &mut |p| {
+            if let Progress::ShareCheck { candidates, .. } = p {
+                assert_eq!(candidates, CANDIDATE_SHARES.len());
+                checks += 1;
+            }
+        })
+        .unwrap()
+        .result;
+        assert_eq!(checks, CANDIDATE_SHARES.len());
+        let share = r.diagnostics.as_ref().unwrap().share.clone().unwrap();
+        assert_eq!(share.curve.len(), CANDIDATE_SHARES.len());
+        assert!(share.used, "{share:?}");
+        assert!((share.share - 0.35).abs() <= 0.1, "{share:?}");
+        assert!(share.separation >= 0.9, "{share:?}");
+        assert!((r.theta_conf - (1.0 - share.share)).abs() < 1e-12);
+        let selected: Vec<bool> = r.episodes.iter().map(|e| e.selected).collect();
+        let n_selected = selected.iter().filter(|&&s| s).count();
+        assert!((10..=18).contains(&n_selected), "{n_selected}");
+        let wrong = selected.iter().zip(&expert).filter(|(s, x)| s != x).count();
+        assert!(wrong <= 4, "{wrong} wrong: {selected:?}");
+        // Labels set the cut instead: no check.
+        let reviewed = run_reviewed(
+            &ds,
+            &config,
+            &review(&[(0, true), (39, false)]),
+            &AtomicBool::new(false),
+            &mut |_| {},
+        )
+        .unwrap()
+        .result;
+        assert!(reviewed.diagnostics.unwrap().share.is_none());
+        // Without the setting (the default recipe): no check, the top half.
+        let plain = run(&ds, &fusion_config(), &AtomicBool::new(false), &mut |_| {})
+            .unwrap()
+            .result;
+        assert!(plain.diagnostics.unwrap().share.is_none());
+        assert_eq!(plain.theta_conf, 0.5);
     }
 
     fn review(labels: &[(usize, bool)]) -> ReviewLabels {

@@ -555,6 +555,27 @@ pub fn short_decimal(x: f64, places: usize) -> String {
     }
 }
 
+/// What the label-free default's cut stands on, one sentence for both front ends: the share
+/// the classifier's self-consistency measured, or the top half and why.
+pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
+    if share.used {
+        format!(
+            "cut at the expert share {}, where classifiers trained on splits of the fused rank \
+             agree best with their split (separation {}); labels from a review set it instead",
+            short_decimal(share.share, 2),
+            short_decimal(share.separation, 2),
+        )
+    } else {
+        format!(
+            "the top half: classifiers trained on splits of the fused rank separate too little \
+             (separation {}, at least {} needed) to measure the share; review a few near the \
+             cut and the labels set it",
+            short_decimal(share.separation, 2),
+            short_decimal(crate::filter::share::MIN_SEPARATION, 2),
+        )
+    }
+}
+
 #[cfg(test)]
 mod short_decimal_tests {
     use super::short_decimal;
@@ -567,5 +588,27 @@ mod short_decimal_tests {
         assert_eq!(short_decimal(0.0, 3), "0");
         assert_eq!(short_decimal(10.0, 0), "10");
         assert_eq!(short_decimal(-0.25, 3), "-0.25");
+    }
+
+    #[test]
+    fn the_share_sentence_says_the_cut_or_why_the_top_half() {
+        use crate::filter::share::ShareEstimate;
+        let mut share = ShareEstimate {
+            share: 0.37,
+            separation: 0.88,
+            used: true,
+            curve: Vec::new(),
+        };
+        let used = super::share_sentence(&share);
+        assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
+        assert!(used.contains("separation 0.88"), "{used}");
+        share.used = false;
+        share.separation = 0.62;
+        let half = super::share_sentence(&share);
+        assert!(half.starts_with("the top half"), "{half}");
+        assert!(
+            half.contains("separation 0.62, at least 0.85 needed"),
+            "{half}"
+        );
     }
 }

@@ -145,6 +145,10 @@ pub struct FilterOptions {
     pub precision: Option<Precision>,
     /// The classifier's weight in the fused rank, in [0, 1].
     pub classifier_weight: Option<f64>,
+    /// After the fusion, measure the expert share from the classifier's self-consistency and
+    /// cut the fused rank there ([`crate::filter::share`]; only with the fusion, without
+    /// review labels).
+    pub estimate_share: Option<bool>,
 }
 
 fn setting(setting: &'static str, message: String) -> SiftError {
@@ -258,6 +262,9 @@ impl FilterOptions {
             }
             config.classifier_weight = w;
         }
+        if let Some(estimate) = self.estimate_share {
+            config.estimate_share = estimate;
+        }
         Ok(config)
     }
 }
@@ -303,6 +310,17 @@ mod tests {
             let err = options(bad).config(Task::Push).unwrap_err().to_string();
             assert!(err.contains("classifier_weight"), "{err}");
         }
+    }
+
+    #[test]
+    fn the_share_check_is_asked_for_not_assumed() {
+        assert!(!Recipe::Robust.config(Task::Push).estimate_share);
+        let asked = FilterOptions {
+            estimate_share: Some(true),
+            ..FilterOptions::default()
+        };
+        let config = asked.config(Task::Lift).unwrap();
+        assert!(config.estimate_share && config.final_fusion);
     }
 
     #[test]

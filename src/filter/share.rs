@@ -1,0 +1,254 @@
+//! The expert share without labels, from the classifier's self-consistency.
+//!
+//! The default recipe's fused ranking says which episodes look most expert, not how many are.
+//! The share is read off how well a fresh classifier can learn each candidate split: for a
+//! candidate share `s`, the top `s` of the fused ranking are labelled expert and the rest not,
+//! and classifiers cross-fitted by episode (each episode scored by one that never saw it) are
+//! measured by their ranking AUC against those candidate labels. Where the ranking is right and
+//! the classifier tells the expert from the weak policies with AUC `A`, the split at the true
+//! share `pi` is learnable and every other split labels some episodes of one policy both ways:
+//!
+//! ```text
+//! AUC(s) = 1/2 + (A - 1/2) g(s, pi),   g = 1 - (pi - s) / (1 - s)  for s <= pi,
+//!                                       g = 1 - (s - pi) / s        for s >= pi
+//! ```
+//!
+//! (an expert labelled "not" ranks at chance against the experts labelled "expert", and so on).
+//! [`fit_share`] fits `pi` and `A` to the measured points by least squares over a grid of `pi`
+//! (`A` in closed form for each). The estimate is used only where the classifier separates
+//! ([`MIN_SEPARATION`]) and the fitted share lies inside the candidates' range; otherwise the
+//! run keeps the top half. On lift, where per-step evidence is weak, the fit says so (A
+//! 0.3-0.8 on the tuning sets) and the top half stays.
+//!
+//! Pure and deterministic; the classifiers are trained in [`super::run`].
+
+use serde::{Deserialize, Serialize};
+
+/// The candidate shares the classifiers are trained on.
+pub const CANDIDATE_SHARES: [f64; 7] = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8];
+/// The fitted separation (the model's `A`, an AUC) below which the classifier is taken to
+/// tell the classes apart too little for its curve to place the share: push's tuning sets
+/// fitted 0.89-0.94, lift's 0.29-0.78 (docs/RESULTS.md).
+pub const MIN_SEPARATION: f64 = 0.85;
+/// The step of the grid of `pi` the fit searches.
+const GRID_STEP: f64 = 0.01;
+
+/// One candidate split and how learnable it was.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SharePoint {
+    /// The candidate share: the top this fraction of the fused ranking labelled expert.
+    pub share: f64,
+    /// The cross-fitted classifiers' ranking AUC against those labels (the mean of the AUCs
+    /// of the episodes' mean p and min p).
+    pub consistency: f64,
+}
+
+/// The label-free share estimate of a run (RESULT.json's `diagnostics.share`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShareEstimate {
+    /// The fitted share `pi`.
+    pub share: f64,
+    /// The fitted separation: the model's AUC at its best split inside the candidates' range
+    /// (`A` where the fitted share lies inside it), in [0.5, 1].
+    pub separation: f64,
+    /// Whether the run set its cut at the share (`theta = 1 - share` on the fused quantile):
+    /// the separation is at least [`MIN_SEPARATION`] and the share inside the candidates'
+    /// range. Otherwise the top half.
+    pub used: bool,
+    /// The measured points the fit is of.
+    pub curve: Vec<SharePoint>,
+}
+
+/// The model's shape `g(s, pi)` in [0, 1]: 1 at `s = pi`, falling linearly in the fraction of
+/// mislabelled episodes on either side.
+pub fn shape(s: f64, pi: f64) -> f64 {
+    if s <= pi {
+        1.0 - (pi - s) / (1.0 - s).max(1e-9)
+    } else {
+        1.0 - (s - pi) / s.max(1e-9)
+    }
+}
+
+/// Least-squares fit of `pi` (on a grid of 0.01 in [0.05, 0.95]) and `A` (in [0.5, 1]) to
+/// `points`, and
+/// whether the estimate is to be used. Ties keep the smaller `pi`.
+pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
+    let mut best: Option<(f64, f64, f64)> = None;
+    let steps = (0.9 / GRID_STEP).round() as usize;
+    for i in 0..=steps {
+        let pi = 0.05 + i as f64 * GRID_STEP;
+        let (mut xy, mut xx) = (0.0, 0.0);
+        for p in points {
+            let x = shape(p.share, pi);
+            xy += x * (p.consistency - 0.5);
+            xx += x * x;
+        }
+        // The separation is an AUC: A in [1/2, 1]. Without the bound, a share beyond the
+        // candidates' range fits any curve that falls on one side only (the model's curves
+        // for every such share are proportional there).
+        let a = if xx > 0.0 {
+            (xy / xx).clamp(0.0, 0.5)
+        } else {
+            0.0
+        };
+        let residual: f64 = points
+            .iter()
+            .map(|p| (p.consistency - 0.5 - a * shape(p.share, pi)).powi(2))
+            .sum();
+        if best.is_none_or(|(r, _, _)| residual < r - 1e-12) {
+            best = Some((residual, pi, a));
+        }
+    }
+    let (_, share, a) = best.unwrap_or((0.0, 0.5, 0.0));
+    let (lo, hi) = (
+        CANDIDATE_SHARES[0],
+        CANDIDATE_SHARES[CANDIDATE_SHARES.len() - 1],
+    );
+    // The model's AUC at its best split inside the candidates' range: A itself where the
+    // share lies inside, less where it lies beyond (a curve that only falls fits a share
+    // below the first candidate with any A: what it shows is the AUC at that candidate).
+    let separation = 0.5 + a * shape(share.clamp(lo, hi), share);
+    let used = !points.is_empty()
+        && separation >= MIN_SEPARATION
+        && (lo - GRID_STEP / 2.0..=hi + GRID_STEP / 2.0).contains(&share);
+    ShareEstimate {
+        share,
+        separation,
+        used,
+        curve: points.to_vec(),
+    }
+}
+
+/// The ranking AUC of `values` against `positive` (ties count half); 0.5 when either class is
+/// empty.
+pub fn auc(values: &[f64], positive: &[bool]) -> f64 {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    // Mid-ranks (1-based) over ties, then the Mann-Whitney U of the positives.
+    let mut rank = vec![0.0; values.len()];
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && values[order[j + 1]] == values[order[i]] {
+            j += 1;
+        }
+        let mid = (i + j) as f64 / 2.0 + 1.0;
+        for &e in &order[i..=j] {
+            rank[e] = mid;
+        }
+        i = j + 1;
+    }
+    let n_pos = positive.iter().filter(|&&p| p).count() as f64;
+    let n_neg = positive.len() as f64 - n_pos;
+    if n_pos == 0.0 || n_neg == 0.0 {
+        return 0.5;
+    }
+    let rank_sum: f64 = rank
+        .iter()
+        .zip(positive)
+        .filter(|(_, p)| **p)
+        .map(|(r, _)| r)
+        .sum();
+    (rank_sum - n_pos * (n_pos + 1.0) / 2.0) / (n_pos * n_neg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn curve(pi: f64, a: f64, noise: &[f64]) -> Vec<SharePoint> {
+        CANDIDATE_SHARES
+            .iter()
+            .zip(noise.iter().chain(std::iter::repeat(&0.0)))
+            .map(|(&s, &e)| SharePoint {
+                share: s,
+                consistency: 0.5 + (a - 0.5) * shape(s, pi) + e,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_shape_peaks_at_the_share_and_counts_mislabelled_episodes() {
+        assert_eq!(shape(0.3, 0.3), 1.0);
+        // Top 20 % labelled expert where 40 % are: a quarter of the "not" are experts.
+        assert!((shape(0.2, 0.4) - 0.75).abs() < 1e-12);
+        // Top 80 % where 40 %: half the "expert" are not.
+        assert!((shape(0.8, 0.4) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_flat_or_backwards_curve_keeps_the_top_half() {
+        let flat = curve(0.5, 0.5, &[0.01, -0.02, 0.0, 0.02, -0.01, 0.0, 0.01]);
+        assert!(!fit_share(&flat).used);
+        // lift-dev-3q's measured curve (the default's seed 0): a fit outside the candidates.
+        let lift: Vec<SharePoint> = CANDIDATE_SHARES
+            .iter()
+            .zip([0.617, 0.607, 0.541, 0.553, 0.687, 0.396, 0.397])
+            .map(|(&share, consistency)| SharePoint { share, consistency })
+            .collect();
+        assert!(!fit_share(&lift).used, "{:?}", fit_share(&lift));
+        assert!(!fit_share(&[]).used);
+    }
+
+    #[test]
+    fn push_dev_q_measured_curve_places_the_share_near_a_quarter() {
+        // The default's seed-0 run on push-dev-q (a quarter expert): the mean of the AUCs of
+        // mean p and min p per candidate (docs/RESULTS.md).
+        let points: Vec<SharePoint> = CANDIDATE_SHARES
+            .iter()
+            .zip([0.832, 0.868, 0.783, 0.819, 0.803, 0.747, 0.715])
+            .map(|(&share, consistency)| SharePoint { share, consistency })
+            .collect();
+        let fit = fit_share(&points);
+        assert!(fit.used, "{fit:?}");
+        assert!((fit.share - 0.36).abs() < 0.02, "{fit:?}");
+        assert!((fit.separation - 0.91).abs() < 0.02, "{fit:?}");
+    }
+
+    #[test]
+    fn auc_counts_ties_half_and_handles_one_class() {
+        assert_eq!(auc(&[0.1, 0.9], &[false, true]), 1.0);
+        assert_eq!(auc(&[0.9, 0.1], &[false, true]), 0.0);
+        assert_eq!(auc(&[0.5, 0.5], &[false, true]), 0.5);
+        assert_eq!(auc(&[0.2, 0.3], &[true, true]), 0.5);
+        assert!((auc(&[0.1, 0.4, 0.35, 0.8], &[false, true, false, true]) - 1.0).abs() < 1e-12);
+        assert!((auc(&[0.1, 0.4, 0.5, 0.3], &[false, true, false, true]) - 0.5).abs() < 1e-12);
+    }
+
+    proptest! {
+        #[test]
+        // Shares with candidates on both sides: at or beyond the last candidate the model's
+        // curves for different shares are proportional, and only the bound on A tells them
+        // apart.
+        fn the_fit_recovers_a_noiseless_curve(pi in 0.25f64..0.75, a in 0.86f64..1.0) {
+            let fit = fit_share(&curve(pi, a, &[]));
+            prop_assert!((fit.share - pi).abs() <= 0.006, "{:?}", fit);
+            prop_assert!((fit.separation - a).abs() <= 0.01, "{:?}", fit);
+            prop_assert!(fit.used);
+        }
+
+        #[test]
+        fn small_noise_moves_the_share_little(
+            pi in 0.25f64..0.75,
+            noise in proptest::collection::vec(-0.01f64..0.01, 7),
+        ) {
+            let fit = fit_share(&curve(pi, 0.95, &noise));
+            prop_assert!((fit.share - pi).abs() <= 0.06, "{:?}", fit);
+        }
+
+        #[test]
+        fn auc_is_one_minus_the_auc_of_the_flipped_labels(
+            values in proptest::collection::vec(-1.0f64..1.0, 2..40),
+            seed in 0u64..1000,
+        ) {
+            let positive: Vec<bool> =
+                (0..values.len()).map(|i| (i as u64 * 7 + seed) % 3 == 0).collect();
+            let flipped: Vec<bool> = positive.iter().map(|p| !p).collect();
+            let (a, b) = (auc(&values, &positive), auc(&values, &flipped));
+            if positive.iter().any(|&p| p) && flipped.iter().any(|&p| p) {
+                prop_assert!((a + b - 1.0).abs() < 1e-9);
+            }
+        }
+    }
+}
