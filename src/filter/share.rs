@@ -243,7 +243,7 @@ mod tests {
             seed in 0u64..1000,
         ) {
             let positive: Vec<bool> =
-                (0..values.len()).map(|i| (i as u64 * 7 + seed) % 3 == 0).collect();
+                (0..values.len()).map(|i| (i as u64 * 7 + seed).is_multiple_of(3)).collect();
             let flipped: Vec<bool> = positive.iter().map(|p| !p).collect();
             let (a, b) = (auc(&values, &positive), auc(&values, &flipped));
             if positive.iter().any(|&p| p) && flipped.iter().any(|&p| p) {
