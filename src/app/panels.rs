@@ -515,9 +515,12 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 }
             });
             if f.recipe == sift::workspace::Recipe::Robust {
-                ui.weak(
-                    "the loop below, then the top half by the fused rank of return and classifier",
-                );
+                ui.weak(if f.estimate_share {
+                    "the loop below, then the fused rank of return and classifier, cut at the \
+                     expert share its classifiers measure (the top half where they cannot)"
+                } else {
+                    "the loop below, then the top half by the fused rank of return and classifier"
+                });
                 ui.horizontal(|ui| {
                     let task = state.data.as_ref().map(|d| d.task());
                     let recipe_weight = task.map_or(sift::filter::fusion::EQUAL_WEIGHT, |t| {

@@ -582,6 +582,26 @@ fn a_broken_dataset_is_reported_not_fatal() {
 }
 
 #[test]
+fn the_form_asks_for_the_share_check_and_the_run_config_carries_it() {
+    let mut h = loaded_sample();
+    assert!(
+        !h.state().state.filter_form.estimate_share,
+        "off by default"
+    );
+    h.get_by_label("measure the expert share").click();
+    h.run_steps(2);
+    let form = &h.state().state.filter_form;
+    assert!(form.estimate_share);
+    assert_eq!(form.options().estimate_share, Some(true));
+    let config = form.options().config(sift::dataset::Task::Push).unwrap();
+    assert!(config.estimate_share && config.final_fusion);
+    h.get_by_label(
+        "the loop below, then the fused rank of return and classifier, cut at the expert share \
+         its classifiers measure (the top half where they cannot)",
+    );
+}
+
+#[test]
 fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     let mut h = loaded_sample();
     let mut form = h.state().state.filter_form.clone();
