@@ -119,8 +119,9 @@ pub struct FilterArgs {
     /// Measure the expert share instead of assuming half: classifiers trained on candidate
     /// splits of the fused rank (top 20 % ... 80 %, cross-fitted by episode); the split they
     /// learn best is the share, and the cut goes there where they separate the classes well
-    /// enough (push: yes; lift: no, the top half stays). 14 more classifiers: about 2 to 10
-    /// times the run's time on 40-120 episodes (docs/RESULTS.md).
+    /// enough (on the push sets measured they did; on lift the per-step classifier separates
+    /// too little and the top half stays). 14 more classifiers: 3-6 times the run's time on
+    /// 40-80 episodes (docs/RESULTS.md, docs/PERFORMANCE.md).
     #[arg(long)]
     estimate_share: bool,
     /// theta_conf of the loop (default: the recipe's: robust and sift 0.01 on the min p, paper
