@@ -215,8 +215,6 @@ impl RankingQuality {
         let mut best_threshold = f64::INFINITY;
         let mut below_best = score[order[0]];
         let (mut tp, mut fp) = (0usize, 0usize);
-        // Sum over the groups of (non-experts ranked above) x experts, plus half the ties.
-        let mut above_pairs = 0.0;
         let mut i = 0;
         while i < n {
             let value = score[order[i]];
@@ -229,9 +227,6 @@ impl RankingQuality {
                 }
                 i += 1;
             }
-            // Experts of this group beat every non-expert below it and tie with its own.
-            above_pairs +=
-                group_tp as f64 * ((others - fp - group_fp) as f64 + 0.5 * group_fp as f64);
             tp += group_tp;
             fp += group_fp;
             let c = Confusion {
@@ -251,7 +246,7 @@ impl RankingQuality {
             }
         }
         Some(RankingQuality {
-            auc: above_pairs / (experts as f64 * others as f64),
+            auc: crate::filter::fusion::auc(&score[..n], &expert[..n]),
             best_threshold,
             below_best,
             best,

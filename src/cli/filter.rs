@@ -366,8 +366,8 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
     }
     match result.review.as_ref().and_then(|r| r.calibration) {
         Some(c) => outln!("{}", calibration_line(&c)),
-        // The one assumption the label-free default cannot check (docs/RESULTS.md: no
-        // label-free estimate of the share measured good enough to move the cut).
+        // Without labels: the cut the share check measured (or why it kept the top half);
+        // without the check, the one assumption the default does not test.
         None if let Some(share) = result.diagnostics.as_ref().and_then(|d| d.share.as_ref()) => {
             outln!("{}", sift::workspace::share_sentence(share));
         }

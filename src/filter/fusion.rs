@@ -78,6 +78,40 @@ pub fn rank_scores(values: &[f64]) -> Vec<f64> {
     out
 }
 
+/// The ranking AUC of `values` against `positive` (the Mann-Whitney U over mid-ranks: ties count
+/// half); 0.5 when either class is empty. The one AUC of the crate: the share check's and the
+/// hindsight report's ([`crate::selection::RankingQuality`]).
+pub fn auc(values: &[f64], positive: &[bool]) -> f64 {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    // Mid-ranks (1-based) over ties, then the Mann-Whitney U of the positives.
+    let mut rank = vec![0.0; values.len()];
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && values[order[j + 1]] == values[order[i]] {
+            j += 1;
+        }
+        let mid = (i + j) as f64 / 2.0 + 1.0;
+        for &e in &order[i..=j] {
+            rank[e] = mid;
+        }
+        i = j + 1;
+    }
+    let n_pos = positive.iter().filter(|&&p| p).count() as f64;
+    let n_neg = positive.len() as f64 - n_pos;
+    if n_pos == 0.0 || n_neg == 0.0 {
+        return 0.5;
+    }
+    let rank_sum: f64 = rank
+        .iter()
+        .zip(positive)
+        .filter(|(_, p)| **p)
+        .map(|(r, _)| r)
+        .sum();
+    (rank_sum - n_pos * (n_pos + 1.0) / 2.0) / (n_pos * n_neg)
+}
+
 /// The fusion the default selects by: each episode's quantile in (0, 1) (mid-rank, ties
 /// shared) of the sum of the return's rank scores and `classifier` (already on the rank-score
 /// scale), so 0.5 is the median and theta 0.5 keeps the top half. The two views weigh the
@@ -457,6 +491,32 @@ mod tests {
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn auc_counts_ties_half_and_handles_one_class() {
+        assert_eq!(auc(&[0.1, 0.9], &[false, true]), 1.0);
+        assert_eq!(auc(&[0.9, 0.1], &[false, true]), 0.0);
+        assert_eq!(auc(&[0.5, 0.5], &[false, true]), 0.5);
+        assert_eq!(auc(&[0.2, 0.3], &[true, true]), 0.5);
+        assert!((auc(&[0.1, 0.4, 0.35, 0.8], &[false, true, false, true]) - 1.0).abs() < 1e-12);
+        assert!((auc(&[0.1, 0.4, 0.5, 0.3], &[false, true, false, true]) - 0.5).abs() < 1e-12);
+    }
+
+    proptest! {
+        #[test]
+        fn auc_is_one_minus_the_auc_of_the_flipped_labels(
+            values in proptest::collection::vec(-1.0f64..1.0, 2..40),
+            seed in 0u64..1000,
+        ) {
+            let positive: Vec<bool> =
+                (0..values.len()).map(|i| (i as u64 * 7 + seed).is_multiple_of(3)).collect();
+            let flipped: Vec<bool> = positive.iter().map(|p| !p).collect();
+            let (a, b) = (auc(&values, &positive), auc(&values, &flipped));
+            if positive.iter().any(|&p| p) && flipped.iter().any(|&p| p) {
+                prop_assert!((a + b - 1.0).abs() < 1e-9);
+            }
+        }
+    }
 
     fn normal(rng: &mut ChaCha8Rng) -> f64 {
         // Box-Muller.

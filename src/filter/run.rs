@@ -10,10 +10,10 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
 use super::fusion::{
-    Calibration, Fit, ReviewThreshold, ViewSeparation, calibrate, rank_scores, standardise,
+    Calibration, Fit, ReviewThreshold, ViewSeparation, auc, calibrate, rank_scores, standardise,
     weighted_fused_quantiles,
 };
-use super::share::{CANDIDATE_SHARES, ShareEstimate, SharePoint, auc, fit_share};
+use super::share::{CANDIDATE_SHARES, ShareEstimate, SharePoint, fit_share};
 use crate::dataset::Dataset;
 use crate::dataset::stats::episode_stats;
 use crate::error::{Result, SiftError};
@@ -1419,6 +1419,11 @@ fn run_on_pool(
     let drifted = agreement < MIN_AGREEMENT;
     let mut calibration = None;
     let mut share_estimate = None;
+    let sampling = Sampling {
+        mix,
+        low: &low,
+        high: &high,
+    };
     if config.final_fusion && statistic != Statistic::Fused {
         if drifted && let Some(first) = first_turn.take() {
             recent_models = vec![first.clone()];
@@ -1436,18 +1441,7 @@ fn run_on_pool(
             // Each reviewed episode as a classifier that did not learn its label sees it:
             // the run's own classifier trained on it and would always agree with it.
             let view = held_out_view(
-                ds,
-                config,
-                &Sampling {
-                    mix,
-                    low: &low,
-                    high: &high,
-                },
-                &positives,
-                &scores,
-                review,
-                cancel,
-                progress,
+                ds, config, &sampling, &positives, &scores, review, cancel, progress,
             )?;
             let c = calibrate(
                 &returns,
@@ -1470,18 +1464,7 @@ fn run_on_pool(
         } else if config.estimate_share {
             // No labels: the classifier's self-consistency says how many are expert, where it
             // separates the classes well enough to say it; otherwise the top half.
-            let estimate = share_check(
-                ds,
-                config,
-                &scores,
-                &Sampling {
-                    mix,
-                    low: &low,
-                    high: &high,
-                },
-                cancel,
-                progress,
-            )?;
+            let estimate = share_check(ds, config, &scores, &sampling, cancel, progress)?;
             if estimate.used {
                 theta = 1.0 - estimate.share;
             }
