@@ -411,8 +411,23 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     for key in ["index", "confidence", "fused", "uncertainty", "selected"] {
         assert!(ep.get(key).is_some(), "episode lacks {key}");
     }
-    // The default selects the top half by the fused rank, and says how sure it is.
+    // The default selects by the fused rank, cut where its share check says (or at the top
+    // half, saying why), and says how sure it is.
     assert_eq!(r["statistic"], "fused");
+    let share = &r["diagnostics"]["share"];
+    assert_eq!(share["curve"].as_array().unwrap().len(), 7, "{share}");
+    let used = share["used"].as_bool().unwrap();
+    let theta = r["theta_conf"].as_f64().unwrap();
+    if used {
+        assert!((theta - (1.0 - share["share"].as_f64().unwrap())).abs() < 1e-12);
+        assert!(stdout.contains("cut at the expert share"), "{stdout}");
+    } else {
+        assert_eq!(theta, 0.5);
+        assert!(
+            stdout.contains("the top half: classifiers trained on splits"),
+            "{stdout}"
+        );
+    }
     for key in [
         "expert_fraction",
         "estimated_accuracy",
@@ -431,10 +446,6 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     assert!(
         stdout.contains("(or less: weak episodes that succeed as often count too)"),
         "the expert fraction says it is an upper estimate: {stdout}"
-    );
-    assert!(
-        stdout.contains("the top half assumes about half the episodes are expert"),
-        "the default says what it assumes: {stdout}"
     );
     let turn = &r["turns"][0];
     assert_eq!(
@@ -462,6 +473,28 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
         "1",
     ]);
     assert_eq!(again.status.code(), Some(1));
+    // Without the share check, the top half and the one assumption it does not test.
+    let half = common::sift_ok(&[
+        "filter",
+        common::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--force",
+        "--epochs",
+        "1",
+        "--max-turns",
+        "1",
+        "--no-estimate-share",
+    ]);
+    let stdout = String::from_utf8(half.stdout).unwrap();
+    assert!(
+        stdout.contains("the top half assumes about half the episodes are expert"),
+        "the top half says what it assumes: {stdout}"
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(r["theta_conf"], 0.5);
+    assert!(r["diagnostics"].get("share").is_none());
+    assert_eq!(r["config"]["estimate_share"], false);
 }
 
 #[test]
@@ -557,7 +590,11 @@ fn the_filter_suite_prints_one_row_per_labelled_dataset() {
         .arg(dir.path())
         .env("SIFT", env!("CARGO_BIN_EXE_sift"))
         .env("SEEDS", "0")
-        .env("SIFT_FILTER_FLAGS", "--epochs 1 --max-turns 1")
+        // The top half, without the share check: the suite's format is what is tested here.
+        .env(
+            "SIFT_FILTER_FLAGS",
+            "--epochs 1 --max-turns 1 --no-estimate-share",
+        )
         .output()
         .unwrap();
     let stdout = String::from_utf8(run.stdout).unwrap();

@@ -486,8 +486,8 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 if ui
                     .add_enabled(task.is_some(), egui::Button::new("robust"))
                     .on_hover_text(
-                        "The default: Sift's loop, then the top half by the fused rank of the \
-                         return and the classifier",
+                        "The default: Sift's loop, then the fused rank of the return and the \
+                         classifier, cut at the expert share its classifiers measure",
                     )
                     .clicked()
                     && let Some(task) = task
@@ -546,10 +546,11 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 });
                 ui.checkbox(&mut f.estimate_share, "measure the expert share")
                     .on_hover_text(
-                        "Instead of the top half: classifiers trained on splits of the fused \
-                         rank (top 20 % to 80 %); the split they learn best is the share, and \
-                         the cut goes there where they separate the classes well enough. 14 \
-                         more classifiers: slower",
+                        "The default: classifiers trained on splits of the fused rank (top 20 % \
+                         to 80 %); the split they learn best is the share, and the cut goes \
+                         there where they separate the classes well enough. 14 more \
+                         classifiers, 3-6 times the run's time on 40-120 episodes: untick for \
+                         the top half, faster",
                     );
             }
             ui.horizontal(|ui| {

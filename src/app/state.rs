@@ -231,7 +231,8 @@ pub struct FilterForm {
     pub max_growth: Option<f64>,
     /// The classifier's weight in the fused rank (`None`: the recipe's for the data's task).
     pub classifier_weight: Option<f64>,
-    /// Measure the expert share and cut there instead of the top half (the fused recipe).
+    /// Measure the expert share and cut there instead of the top half (the fused recipe; on by
+    /// default).
     pub estimate_share: bool,
     /// Seed.
     pub seed: u64,

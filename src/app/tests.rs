@@ -29,14 +29,16 @@ fn harness(open: Option<LoadRequest>) -> Harness<'static, SiftApp> {
         .build_ui_state(|ui, app: &mut SiftApp| app.show(ui), app)
 }
 
-/// Steps frames until `done` holds (background jobs need real time).
+/// Steps frames until `done` holds (background jobs need real time). The bound only turns a
+/// hung job into a failure: the default's run with its share check takes a minute or two on
+/// the sample beside the other tests on two cores.
 fn run_until(h: &mut Harness<'_, SiftApp>, what: &str, done: impl Fn(&SiftApp) -> bool) {
     let start = Instant::now();
     while !done(h.state()) {
         h.step();
         std::thread::sleep(Duration::from_millis(5));
         assert!(
-            start.elapsed() < Duration::from_secs(120),
+            start.elapsed() < Duration::from_secs(900),
             "timed out waiting for {what}; log: {:?}",
             h.state().state.log
         );
@@ -582,23 +584,21 @@ fn a_broken_dataset_is_reported_not_fatal() {
 }
 
 #[test]
-fn the_form_asks_for_the_share_check_and_the_run_config_carries_it() {
+fn the_form_measures_the_share_by_default_and_the_run_config_carries_unticking_it() {
     let mut h = loaded_sample();
-    assert!(
-        !h.state().state.filter_form.estimate_share,
-        "off by default"
-    );
-    h.get_by_label("measure the expert share").click();
-    h.run_steps(2);
-    let form = &h.state().state.filter_form;
-    assert!(form.estimate_share);
-    assert_eq!(form.options().estimate_share, Some(true));
-    let config = form.options().config(sift::dataset::Task::Push).unwrap();
-    assert!(config.estimate_share && config.final_fusion);
+    assert!(h.state().state.filter_form.estimate_share, "on by default");
     h.get_by_label(
         "the loop below, then the fused rank of return and classifier, cut at the expert share \
          its classifiers measure (the top half where they cannot)",
     );
+    h.get_by_label("measure the expert share").click();
+    h.run_steps(2);
+    let form = &h.state().state.filter_form;
+    assert!(!form.estimate_share);
+    assert_eq!(form.options().estimate_share, Some(false));
+    let config = form.options().config(sift::dataset::Task::Push).unwrap();
+    assert!(!config.estimate_share && config.final_fusion);
+    h.get_by_label("the loop below, then the top half by the fused rank of return and classifier");
 }
 
 #[test]

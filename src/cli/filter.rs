@@ -70,9 +70,10 @@ pub enum SeedFromArg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RecipeArg {
     /// The default, the most robust measured across push and lift from 40 to 240 episodes:
-    /// Sift's classifier loop, then the top half of the episodes by the fused rank of their
-    /// return and the last classifier's mean and min p (the first turn's classifier where the
-    /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push.
+    /// Sift's classifier loop, then the fused rank of the episodes' return and the last
+    /// classifier's mean and min p (the first turn's classifier where the last one drifted
+    /// from the return), the return weighing 0.75 on lift and 0.5 on push, cut at the expert
+    /// share its classifiers measure where they separate the classes, the top half otherwise.
     /// Above both return baselines on the push sets and the held-out lift set, at or above
     /// them on the lift tuning sets (docs/RESULTS.md).
     Robust,
@@ -116,17 +117,22 @@ pub struct FilterArgs {
     /// better than the per-step classifier). Review labels keep it and set the threshold.
     #[arg(long)]
     classifier_weight: Option<f64>,
-    /// Measure the expert share instead of assuming half: classifiers trained on candidate
-    /// splits of the fused rank (top 20 % ... 80 %, cross-fitted by episode); the split they
-    /// learn best is the share, and the cut goes there where they separate the classes well
-    /// enough (on the push sets measured they did; on lift the per-step classifier separates
-    /// too little and the top half stays). 14 more classifiers: 3-6 times the run's time on
-    /// 40-80 episodes (docs/RESULTS.md, docs/PERFORMANCE.md).
-    #[arg(long)]
+    /// Cut the fused rank at the top half instead of measuring the expert share (the
+    /// default's share check: classifiers trained on candidate splits of the fused rank, top
+    /// 20 % ... 80 %, cross-fitted by episode; the split they learn best is the share, and the
+    /// cut goes there where they separate the classes well enough; on lift the per-step
+    /// classifier separates too little and the top half stays). The check is 14 more
+    /// classifiers: 3-6 times the run's time on 40-120 episodes, about 2 minutes on a few
+    /// hundred (docs/RESULTS.md, docs/PERFORMANCE.md).
+    #[arg(long, conflicts_with = "estimate_share")]
+    no_estimate_share: bool,
+    /// Measure the expert share (the default's setting; kept so that older command lines run
+    /// unchanged).
+    #[arg(long, hide = true)]
     estimate_share: bool,
     /// theta_conf of the loop (default: the recipe's: robust and sift 0.01 on the min p, paper
-    /// 0.96 push / 0.95 lift on the mean p). robust then selects the top half by the fused rank
-    /// whatever the loop's theta.
+    /// 0.96 push / 0.95 lift on the mean p). robust then cuts its fused rank (at the measured
+    /// share or the top half) whatever the loop's theta.
     #[arg(long)]
     theta: Option<f64>,
     /// Seed positives: the top fraction of episodes by return.
@@ -265,7 +271,11 @@ impl FilterArgs {
             folds: self.folds,
             precision: Some(self.precision.into()),
             classifier_weight: self.classifier_weight,
-            estimate_share: self.estimate_share.then_some(true),
+            estimate_share: match (self.estimate_share, self.no_estimate_share) {
+                (true, _) => Some(true),
+                (false, true) => Some(false),
+                (false, false) => None,
+            },
         }
     }
 }

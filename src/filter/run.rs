@@ -1901,7 +1901,7 @@ mod tests {
         .unwrap()
         .result;
         assert!(reviewed.diagnostics.unwrap().share.is_none());
-        // Without the setting (the default recipe): no check, the top half.
+        // Without the setting (`--no-estimate-share`): no check, the top half.
         let plain = run(&ds, &fusion_config(), &AtomicBool::new(false), &mut |_| {})
             .unwrap()
             .result;

@@ -24,10 +24,12 @@ pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 pub enum Recipe {
     /// The default, the most robust measured across push and lift from 40 to 240 episodes
     /// (docs/RESULTS.md): Sift's classifier loop (min p >= 0.01, real negatives, growth cap
-    /// x2), then the top half of the episodes by the fused rank of their return and the last
-    /// classifier's mean and min p ([`Statistic::Fused`] >= 0.5; the first turn's classifier
-    /// where the last one drifted from the return). The return carries lift, where the
-    /// per-step classifier cannot tell the checkpoints apart: there the classifier weighs
+    /// x2), then the fused rank of the episodes' return and the last classifier's mean and min
+    /// p ([`Statistic::Fused`]; the first turn's classifier where the last one drifted from the
+    /// return), cut at the expert share the share check measures ([`crate::filter::share`])
+    /// where its classifiers separate the classes, at the top half otherwise. The return carries
+    /// lift, where the per-step classifier cannot tell the checkpoints apart: there the
+    /// classifier weighs
     /// [`LIFT_CLASSIFIER_WEIGHT`] and the return the rest; the classifier carries push, where
     /// experts fail and weak checkpoints succeed: there the two weigh the same.
     #[default]
@@ -66,6 +68,7 @@ impl Recipe {
                 config.negatives.low_confidence_transition = REAL_NEGATIVE_WEIGHT;
                 config.max_growth = Some(2.0);
                 config.final_fusion = true;
+                config.estimate_share = true;
                 config.classifier_weight = match task {
                     // Data of another robot: nothing measured says which view is better.
                     Task::Push | Task::Generic => EQUAL_WEIGHT,
@@ -313,14 +316,16 @@ mod tests {
     }
 
     #[test]
-    fn the_share_check_is_asked_for_not_assumed() {
-        assert!(!Recipe::Robust.config(Task::Push).estimate_share);
-        let asked = FilterOptions {
-            estimate_share: Some(true),
+    fn the_default_measures_the_share_and_the_top_half_is_a_choice() {
+        assert!(Recipe::Robust.config(Task::Push).estimate_share);
+        assert!(Recipe::Robust.config(Task::Lift).estimate_share);
+        assert!(!Recipe::Sift.config(Task::Push).estimate_share);
+        let half = FilterOptions {
+            estimate_share: Some(false),
             ..FilterOptions::default()
         };
-        let config = asked.config(Task::Lift).unwrap();
-        assert!(config.estimate_share && config.final_fusion);
+        let config = half.config(Task::Lift).unwrap();
+        assert!(!config.estimate_share && config.final_fusion);
     }
 
     #[test]
