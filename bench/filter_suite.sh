@@ -7,8 +7,10 @@
 #   bench/filter_suite.sh DIR                      # the default recipe
 #   SIFT_FILTER_FLAGS="--recipe sift" bench/filter_suite.sh DIR
 #   SIFT=target/release/sift SEEDS="0 1 2" bench/filter_suite.sh DIR
+#   KEEP=runs bench/filter_suite.sh DIR            # keep each run's RESULT.json and report
 #
-# Results go to a temporary folder that is removed at the end. Per-run lines go to stderr.
+# Results go to a temporary folder that is removed at the end (KEEP=DIR copies each run's
+# `NAME.SEED.json` and `NAME.SEED.txt` there first). Per-run lines go to stderr.
 set -euo pipefail
 here="$(cd "$(dirname "$0")/.." && pwd)"
 dir="${1:?usage: bench/filter_suite.sh DIR}"
@@ -16,6 +18,8 @@ sift="${SIFT:-$here/target/release/sift}"
 seeds="${SEEDS:-0 1 2}"
 flags="${SIFT_FILTER_FLAGS:-}"
 [ -x "$sift" ] || { echo "filter_suite: no sift binary at $sift (cargo build --release)" >&2; exit 2; }
+keep="${KEEP:-}"
+[ -z "$keep" ] || mkdir -p "$keep"
 work="$(mktemp -d "${TMPDIR:-/tmp}/sift-filter-suite.XXXXXX")"
 trap 'rm -rf "$work"' EXIT
 
@@ -41,6 +45,7 @@ for data in "$dir"/*; do
     "$sift" filter "$data" --labels "$stem.labels.csv" --out "$work/$name.$seed.json" --seed "$seed" $flags > "$report" 2> "$work/$name.$seed.err" ||
       { echo "filter_suite: sift filter failed on $data (seed $seed):" >&2; cat "$work/$name.$seed.err" >&2; exit 1; }
     end=$(date +%s.%N)
+    [ -z "$keep" ] || cp "$work/$name.$seed.json" "$report" "$keep/"
     read -r a p r <<< "$(metrics sift "$report")"
     read -r a10 _ _ <<< "$(metrics top10 "$report")"
     read -r a50 _ _ <<< "$(metrics top50 "$report")"

@@ -590,6 +590,7 @@ fn the_filter_suite_prints_one_row_per_labelled_dataset() {
         .arg(dir.path())
         .env("SIFT", env!("CARGO_BIN_EXE_sift"))
         .env("SEEDS", "0")
+        .env("KEEP", dir.path().join("runs"))
         // The top half, without the share check: the suite's format is what is tested here.
         .env(
             "SIFT_FILTER_FLAGS",
@@ -611,6 +612,10 @@ fn the_filter_suite_prints_one_row_per_labelled_dataset() {
     // The baselines of the sample: top 10 % 0.625, top 50 % 0.825 (docs/RESULTS.md).
     assert_eq!(&row[6..8], ["0.625", "0.825"], "{stdout}");
     assert!(stderr.contains("sample seed 0: accuracy"), "{stderr}");
+    // KEEP holds each run's result and report.
+    for kept in ["sample.0.json", "sample.0.txt"] {
+        assert!(dir.path().join("runs").join(kept).is_file(), "{kept}");
+    }
 }
 
 #[test]

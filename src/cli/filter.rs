@@ -121,7 +121,7 @@ pub struct FilterArgs {
     /// default's share check: classifiers trained on candidate splits of the fused rank, top
     /// 20 % ... 80 %, cross-fitted by episode; the split they learn best is the share, and the
     /// cut goes there where they separate the classes well enough; on lift the per-step
-    /// classifier separates too little and the top half stays). The check is 14 more
+    /// classifier often separates too little and the top half stays). The check is 14 more
     /// classifiers: 3-6 times the run's time on 40-120 episodes, about 2 minutes on a few
     /// hundred (docs/RESULTS.md, docs/PERFORMANCE.md).
     #[arg(long, conflicts_with = "estimate_share")]

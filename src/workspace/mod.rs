@@ -607,7 +607,7 @@ mod short_decimal_tests {
         let half = super::share_sentence(&share);
         assert!(half.starts_with("the top half"), "{half}");
         assert!(
-            half.contains("separation 0.62, at least 0.85 needed"),
+            half.contains("separation 0.62, at least 0.7 needed"),
             "{half}"
         );
     }
