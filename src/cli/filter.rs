@@ -74,8 +74,8 @@ pub enum RecipeArg {
     /// classifier's mean and min p (the first turn's classifier where the last one drifted
     /// from the return), the return weighing 0.75 on lift and 0.5 on push, cut at the expert
     /// share its classifiers measure where they separate the classes, the top half otherwise.
-    /// Above both return baselines on the push sets and the held-out lift set, at or above
-    /// them on the lift tuning sets (docs/RESULTS.md).
+    /// Above both return baselines on every push set measured and on most lift sets, not all
+    /// (docs/RESULTS.md).
     Robust,
     /// The paper's: the mean p, theta_conf 0.96 push / 0.95 lift, synthetic negatives only.
     Paper,
@@ -122,8 +122,8 @@ pub struct FilterArgs {
     /// 20 % ... 80 %, cross-fitted by episode; the split they learn best is the share, and the
     /// cut goes there where they separate the classes well enough; on lift the per-step
     /// classifier often separates too little and the top half stays). The check is 14 more
-    /// classifiers: 3-6 times the run's time on 40-120 episodes, about 2 minutes on a few
-    /// hundred (docs/RESULTS.md, docs/PERFORMANCE.md).
+    /// classifiers: 3-6 times the run's time on 40-120 episodes (docs/RESULTS.md,
+    /// docs/PERFORMANCE.md).
     #[arg(long, conflicts_with = "estimate_share")]
     no_estimate_share: bool,
     /// Measure the expert share (the default's setting; kept so that older command lines run
