@@ -140,6 +140,15 @@ mod tests {
             .collect()
     }
 
+    /// A curve measured by a run: its consistency at each candidate share, in order.
+    fn measured(consistency: [f64; 7]) -> Vec<SharePoint> {
+        CANDIDATE_SHARES
+            .iter()
+            .zip(consistency)
+            .map(|(&share, consistency)| SharePoint { share, consistency })
+            .collect()
+    }
+
     #[test]
     fn the_shape_peaks_at_the_share_and_counts_mislabelled_episodes() {
         assert_eq!(shape(0.3, 0.3), 1.0);
@@ -154,19 +163,11 @@ mod tests {
         let flat = curve(0.5, 0.5, &[0.01, -0.02, 0.0, 0.02, -0.01, 0.0, 0.01]);
         assert!(!fit_share(&flat).used);
         // lift-dev-3q's measured curve (the default's seed 0): a fit outside the candidates.
-        let lift: Vec<SharePoint> = CANDIDATE_SHARES
-            .iter()
-            .zip([0.617, 0.607, 0.541, 0.553, 0.687, 0.396, 0.397])
-            .map(|(&share, consistency)| SharePoint { share, consistency })
-            .collect();
+        let lift = measured([0.617, 0.607, 0.541, 0.553, 0.687, 0.396, 0.397]);
         assert!(!fit_share(&lift).used, "{:?}", fit_share(&lift));
         // lift-dev-q's (a quarter expert; the default's seed 1): a share inside the range the
         // classifier separates too little to place (A 0.56).
-        let weak: Vec<SharePoint> = CANDIDATE_SHARES
-            .iter()
-            .zip([0.379, 0.469, 0.622, 0.547, 0.542, 0.598, 0.543])
-            .map(|(&share, consistency)| SharePoint { share, consistency })
-            .collect();
+        let weak = measured([0.379, 0.469, 0.622, 0.547, 0.542, 0.598, 0.543]);
         let fit = fit_share(&weak);
         assert!(!fit.used && fit.separation < MIN_SEPARATION, "{fit:?}");
         assert!(!fit_share(&[]).used);
@@ -175,11 +176,7 @@ mod tests {
     #[test]
     fn a_lift_curve_that_separates_a_little_places_the_share() {
         // lift-hold's (36 % expert; the default's seed 0): A 0.74, the share within 0.03.
-        let points: Vec<SharePoint> = CANDIDATE_SHARES
-            .iter()
-            .zip([0.728, 0.707, 0.710, 0.672, 0.566, 0.641, 0.610])
-            .map(|(&share, consistency)| SharePoint { share, consistency })
-            .collect();
+        let points = measured([0.728, 0.707, 0.710, 0.672, 0.566, 0.641, 0.610]);
         let fit = fit_share(&points);
         assert!(fit.used, "{fit:?}");
         assert!((fit.share - 0.33).abs() < 0.02, "{fit:?}");
@@ -189,11 +186,7 @@ mod tests {
     fn push_dev_q_measured_curve_places_the_share_near_a_quarter() {
         // The default's seed-0 run on push-dev-q (a quarter expert): the mean of the AUCs of
         // mean p and min p per candidate (docs/RESULTS.md).
-        let points: Vec<SharePoint> = CANDIDATE_SHARES
-            .iter()
-            .zip([0.832, 0.868, 0.783, 0.819, 0.803, 0.747, 0.715])
-            .map(|(&share, consistency)| SharePoint { share, consistency })
-            .collect();
+        let points = measured([0.832, 0.868, 0.783, 0.819, 0.803, 0.747, 0.715]);
         let fit = fit_share(&points);
         assert!(fit.used, "{fit:?}");
         assert!((fit.share - 0.36).abs() < 0.02, "{fit:?}");
