@@ -562,6 +562,25 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     .labelled_by(label.id);
             });
             ui.horizontal(|ui| {
+                let mut bounded = f.max_steps_per_turn.is_some();
+                ui.checkbox(&mut bounded, "bound steps").on_hover_text(
+                    "At most this many training steps per classifier a turn, whatever the \
+                         epochs give: on large data the epochs' steps grow with the positives, \
+                         and the bound keeps a turn to about a minute",
+                );
+                let mut n = f
+                    .max_steps_per_turn
+                    .unwrap_or(sift::workspace::ROBUST_MAX_STEPS_PER_TURN);
+                ui.add_enabled(
+                    bounded,
+                    egui::DragValue::new(&mut n)
+                        .range(100..=100_000)
+                        .speed(50)
+                        .suffix(" steps a turn"),
+                );
+                f.max_steps_per_turn = bounded.then_some(n);
+            });
+            ui.horizontal(|ui| {
                 ui.label("select by");
                 for st in Statistic::ALL {
                     ui.radio_value(&mut f.statistic, st, st.name())

@@ -229,6 +229,8 @@ pub struct FilterForm {
     pub statistic: Statistic,
     /// The positives may grow by at most this factor a turn (`None`: no cap).
     pub max_growth: Option<f64>,
+    /// At most this many training steps per classifier a turn (`None`: every epoch in full).
+    pub max_steps_per_turn: Option<usize>,
     /// The classifier's weight in the fused rank (`None`: the recipe's for the data's task).
     pub classifier_weight: Option<f64>,
     /// Measure the expert share and cut there instead of the top half (the fused recipe; on by
@@ -262,6 +264,7 @@ impl FilterForm {
             theta,
             statistic: config.statistic,
             max_growth: config.max_growth,
+            max_steps_per_turn: config.max_steps_per_turn,
             classifier_weight: None,
             estimate_share: config.estimate_share,
             seed: config.seed,
@@ -298,6 +301,7 @@ impl FilterForm {
                 ThresholdChoice::Fixed(self.theta)
             }),
             max_growth: Some(self.max_growth),
+            max_steps_per_turn: Some(self.max_steps_per_turn),
             classifier_weight: self.classifier_weight,
             estimate_share: Some(self.estimate_share),
             ..FilterOptions::default()

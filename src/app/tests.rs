@@ -602,6 +602,29 @@ fn the_form_measures_the_share_by_default_and_the_run_config_carries_unticking_i
 }
 
 #[test]
+fn the_form_bounds_a_turns_steps_by_default_and_unticking_trains_every_epoch() {
+    let mut h = loaded_sample();
+    let bound = Some(sift::workspace::ROBUST_MAX_STEPS_PER_TURN);
+    assert_eq!(h.state().state.filter_form.max_steps_per_turn, bound);
+    let config = |h: &Harness<'_, SiftApp>| {
+        let form = &h.state().state.filter_form;
+        form.options().config(sift::dataset::Task::Push).unwrap()
+    };
+    assert_eq!(config(&h).max_steps_per_turn, bound);
+    h.get_by_label("bound steps").click();
+    h.run_steps(2);
+    assert_eq!(h.state().state.filter_form.max_steps_per_turn, None);
+    assert_eq!(config(&h).max_steps_per_turn, None);
+    h.get_by_label("bound steps").click();
+    h.run_steps(2);
+    assert_eq!(config(&h).max_steps_per_turn, bound);
+    // Sift's recipe trains every epoch, as it always has.
+    h.get_by_label("Sift").click();
+    h.run_steps(2);
+    assert_eq!(config(&h).max_steps_per_turn, None);
+}
+
+#[test]
 fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     let mut h = loaded_sample();
     let mut form = h.state().state.filter_form.clone();

@@ -167,6 +167,11 @@ pub struct FilterArgs {
     /// Maximum number of turns.
     #[arg(long)]
     max_turns: Option<usize>,
+    /// At most this many training steps per classifier a turn, whatever the epochs give (the
+    /// default recipe's: 2000; the others train every epoch); 0 trains every epoch in full.
+    /// Bounds a turn's time on large data.
+    #[arg(long)]
+    max_steps_per_turn: Option<usize>,
     /// Let the positives grow by at most this factor a turn (the most confident selected
     /// episodes); the reported selection is the threshold's.
     #[arg(long)]
@@ -261,6 +266,8 @@ impl FilterArgs {
             }),
             max_turns: self.max_turns,
             max_growth: self.max_growth.map(Some),
+            // 0 on the command line: no bound.
+            max_steps_per_turn: self.max_steps_per_turn.map(|n| (n > 0).then_some(n)),
             statistic: self.statistic.map(Statistic::from),
             threshold: match (self.theta, self.adaptive) {
                 (_, true) => Some(ThresholdChoice::Adaptive),

@@ -312,6 +312,15 @@ pub struct FilterConfig {
     /// transitions (a small dataset, an early turn) 20 epochs can be a dozen steps, too few for
     /// the classifier and for BatchNorm's running statistics (momentum 0.1) to settle.
     pub min_steps_per_turn: usize,
+    /// At most this many training steps per classifier a turn, whatever the epochs give
+    /// (`None`: every epoch in full). The epochs' steps grow with the positives (20 winners'
+    /// epochs are 5.5 k steps at 374 positive episodes of 750 steps, 16 k at 1,100), so
+    /// without a bound a turn's time grows with the data; past a few thousand steps of 1,024
+    /// rows the classifier's ranking no longer improves (docs/PERFORMANCE.md, full scale).
+    /// With the bound an epoch holds `max / epochs` steps and the positives are still
+    /// reshuffled once per full pass over them. Files written before it existed: `None`.
+    #[serde(default)]
+    pub max_steps_per_turn: Option<usize>,
     /// Threshold rule.
     pub threshold: Threshold,
     /// The per-episode statistic the threshold applies to (files written before it existed
@@ -377,6 +386,7 @@ impl FilterConfig {
             epochs: 20,
             epoch_size: EpochSize::Winners,
             min_steps_per_turn: 200,
+            max_steps_per_turn: None,
             threshold: Threshold::Fixed {
                 theta: match task {
                     Task::Push | Task::Generic => 0.96,

@@ -626,8 +626,42 @@ fn train_member(
     Ok((score_transitions(&net, ds), loss))
 }
 
+/// The training steps of one classifier's turn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Schedule {
+    /// Steps between two progress reports (an epoch, or its share of the bound).
+    steps_per_epoch: usize,
+    /// Steps of the turn.
+    steps: usize,
+    /// Steps of one full pass over the positives (one epoch or two, unbounded): the positives
+    /// are reshuffled once per pass, so a bounded turn still draws each positive at most once
+    /// before any repeats.
+    steps_per_pass: usize,
+}
+
+impl Schedule {
+    /// The config's epochs over `n_positive` positive rows at `batch` rows a step, at least
+    /// `min_steps_per_turn`, at most `max_steps_per_turn` (then an epoch shrinks to its share
+    /// of the bound and the progress still counts `epochs` of them).
+    fn of(config: &FilterConfig, n_positive: usize, batch: usize) -> Schedule {
+        let epochs = config.epochs.max(1);
+        let full_epoch = config
+            .epoch_size
+            .steps(n_positive, batch)
+            .max(config.min_steps_per_turn.div_ceil(epochs));
+        let steps_per_epoch = config
+            .max_steps_per_turn
+            .map_or(full_epoch, |m| full_epoch.min((m / epochs).max(1)));
+        Schedule {
+            steps_per_epoch,
+            steps: epochs * steps_per_epoch,
+            steps_per_pass: full_epoch * config.epoch_size.epochs_per_pass(),
+        }
+    }
+}
+
 /// Trains one fresh classifier (seeded; at most `max_steps` steps when given, the config's
-/// epochs otherwise); returns it and the last epoch's mean loss.
+/// schedule otherwise); returns it and the last epoch's mean loss.
 fn train_classifier(
     ds: &Dataset,
     config: &FilterConfig,
@@ -657,15 +691,12 @@ fn train_classifier(
     labels[..half].fill(1);
     let mut grad = vec![0.0f32; batch * 2];
     let epochs = config.epochs.max(1);
-    let steps_per_epoch = config
-        .epoch_size
-        .steps(pos_rows.len(), batch)
-        .max(config.min_steps_per_turn.div_ceil(epochs));
-    let total_steps = max_steps.map_or(epochs * steps_per_epoch, |m| {
-        (epochs * steps_per_epoch).min(m.max(1))
-    });
-    // The positives are reshuffled once per pass over them; a pass is one epoch or two.
-    let steps_per_pass = steps_per_epoch * config.epoch_size.epochs_per_pass();
+    let Schedule {
+        steps_per_epoch,
+        steps: turn_steps,
+        steps_per_pass,
+    } = Schedule::of(config, pos_rows.len(), batch);
+    let total_steps = max_steps.map_or(turn_steps, |m| turn_steps.min(m.max(1)));
     // When every negative keeps a positive state (the winners' kinds, the default), negative
     // `half + i` pairs with positive `i` of the same batch, as in the winners' code, and the
     // state encoder runs on the `half` distinct states only (`ConcatNet::forward_tiled`; the
@@ -1579,7 +1610,7 @@ mod tests {
     use super::*;
     use crate::dataset::layout::ACTION_DIM;
     use crate::dataset::{Episode, Layout, LayoutKind, Origin, Task};
-    use crate::filter::{NegativeMix, SeedRule};
+    use crate::filter::{EpochSize, NegativeMix, SeedRule};
 
     /// 40 episodes of 60 steps: experts (every third episode, and high return) act as a fixed
     /// function of the state; the others act at random.
@@ -2035,6 +2066,56 @@ mod tests {
         for e in &r.episodes {
             assert_eq!(e.selected, e.confidence >= 0.5, "{e:?}");
         }
+    }
+
+    #[test]
+    fn a_bound_on_the_steps_shortens_large_turns_only() {
+        let unbounded = FilterConfig::for_task(Task::Push);
+        let bounded = FilterConfig {
+            max_steps_per_turn: Some(2_000),
+            ..unbounded.clone()
+        };
+        // The full-scale seed: 374 episodes of 750 steps, 274 steps a winners' epoch at 1,024
+        // rows (half of them positive: two epochs pass over the positives once).
+        let full_scale = 374 * 750;
+        assert_eq!(
+            Schedule::of(&unbounded, full_scale, 1024),
+            Schedule {
+                steps_per_epoch: 274,
+                steps: 5_480,
+                steps_per_pass: 548,
+            }
+        );
+        assert_eq!(
+            Schedule::of(&bounded, full_scale, 1024),
+            Schedule {
+                steps_per_epoch: 100,
+                steps: 2_000,
+                steps_per_pass: 548,
+            },
+            "the epoch shrinks, the pass over the positives does not"
+        );
+        // A dev set's 60 positive episodes: 44 steps an epoch, under the bound's 100.
+        for n in [9_000, 60 * 750, 136 * 750] {
+            assert_eq!(
+                Schedule::of(&bounded, n, 1024),
+                Schedule::of(&unbounded, n, 1024),
+                "{n} positive rows"
+            );
+        }
+        // Every positive once an epoch: the same pass, the bound the same.
+        let every = FilterConfig {
+            epoch_size: EpochSize::EveryPositive,
+            ..bounded
+        };
+        assert_eq!(
+            Schedule::of(&every, full_scale, 1024),
+            Schedule {
+                steps_per_epoch: 100,
+                steps: 2_000,
+                steps_per_pass: 548,
+            }
+        );
     }
 
     #[test]

@@ -29,7 +29,9 @@ use crate::formats::result::{
 use crate::formats::{self, Overwrite, ReadOptions};
 use crate::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis};
 
-pub use recipe::{FilterOptions, NegativeKinds, Recipe, SeedChoice, ThresholdChoice};
+pub use recipe::{
+    FilterOptions, NegativeKinds, ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice, ThresholdChoice,
+};
 
 /// Which result file opens with a dataset.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]

@@ -18,6 +18,14 @@ use crate::nn::Precision;
 /// points to the return alone.
 pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 
+/// The default recipe's bound on a classifier's training steps a turn
+/// ([`FilterConfig::max_steps_per_turn`]): at 1,024 rows a step, 20 epochs reach it from about
+/// 140 positive episodes of 750 steps, so on the 40-240-episode sets it binds late or never,
+/// and a full-scale turn (3,734 episodes) trains in about a minute on two cores without AMX
+/// instead of growing to several. Chosen on the tiled full-scale push file (made from the
+/// tuning set push-sim-mixed-dev; docs/PERFORMANCE.md).
+pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
+
 /// A named set of filter settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -69,6 +77,7 @@ impl Recipe {
                 config.max_growth = Some(2.0);
                 config.final_fusion = true;
                 config.estimate_share = true;
+                config.max_steps_per_turn = Some(ROBUST_MAX_STEPS_PER_TURN);
                 config.classifier_weight = match task {
                     // Data of another robot: nothing measured says which view is better.
                     Task::Push | Task::Generic => EQUAL_WEIGHT,
@@ -136,6 +145,8 @@ pub struct FilterOptions {
     pub max_turns: Option<usize>,
     /// The growth cap of the positives (`Some(None)`: no cap).
     pub max_growth: Option<Option<f64>>,
+    /// The bound on a classifier's training steps a turn (`Some(None)`: every epoch in full).
+    pub max_steps_per_turn: Option<Option<usize>>,
     /// The per-episode statistic the threshold applies to.
     pub statistic: Option<Statistic>,
     /// The threshold rule.
@@ -241,6 +252,15 @@ impl FilterOptions {
                 ));
             }
             config.max_growth = growth;
+        }
+        if let Some(bound) = self.max_steps_per_turn {
+            if bound == Some(0) {
+                return Err(setting(
+                    "max_steps_per_turn",
+                    "0 steps a turn: at least 1, or no bound".into(),
+                ));
+            }
+            config.max_steps_per_turn = bound;
         }
         if let Some(n) = self.ensemble {
             config.ensemble = n;
@@ -395,6 +415,17 @@ mod tests {
             growth.config(Task::Push),
             Err(SiftError::FilterSetting {
                 setting: "max_growth",
+                ..
+            })
+        ));
+        let steps = FilterOptions {
+            max_steps_per_turn: Some(Some(0)),
+            ..FilterOptions::default()
+        };
+        assert!(matches!(
+            steps.config(Task::Push),
+            Err(SiftError::FilterSetting {
+                setting: "max_steps_per_turn",
                 ..
             })
         ));
