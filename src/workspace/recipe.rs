@@ -39,7 +39,8 @@ pub enum Recipe {
     /// lift, where the per-step classifier cannot tell the checkpoints apart: there the
     /// classifier weighs
     /// [`LIFT_CLASSIFIER_WEIGHT`] and the return the rest; the classifier carries push, where
-    /// experts fail and weak checkpoints succeed: there the two weigh the same.
+    /// experts fail and weak checkpoints succeed: there the two weigh the same. Each
+    /// classifier's turn trains at most [`ROBUST_MAX_STEPS_PER_TURN`] steps.
     #[default]
     Robust,
     /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
