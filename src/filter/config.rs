@@ -315,9 +315,9 @@ pub struct FilterConfig {
     /// At most this many training steps per classifier a turn, whatever the epochs give
     /// (`None`: every epoch in full). The epochs' steps grow with the positives (20 winners'
     /// epochs are 5.5 k steps at 374 positive episodes of 750 steps, 16 k at 1,100), so
-    /// without a bound a turn's time grows with the data; past a few thousand steps of 1,024
-    /// rows the classifier's ranking no longer improves (docs/PERFORMANCE.md, full scale).
-    /// With the bound an epoch holds `max / epochs` steps and the positives are still
+    /// without a bound a turn's time grows with the data. The bound trades some of the
+    /// ranking for that time where it binds (docs/RESULTS.md: large data). With the bound an
+    /// epoch holds `max / epochs` steps and the positives are still
     /// reshuffled once per full pass over them. Files written before it existed: `None`.
     #[serde(default)]
     pub max_steps_per_turn: Option<usize>,

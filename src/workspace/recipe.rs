@@ -22,8 +22,10 @@ pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 /// ([`FilterConfig::max_steps_per_turn`]): at 1,024 rows a step, 20 epochs reach it from about
 /// 140 positive episodes of 750 steps, so on the 40-240-episode sets it binds late or never,
 /// and a full-scale turn (3,734 episodes) trains in about a minute on two cores without AMX
-/// instead of growing to several. Chosen on the tiled full-scale push file (made from the
-/// tuning set push-sim-mixed-dev; docs/PERFORMANCE.md).
+/// instead of growing to several (the whole default there: 441 s, against more than 17 min).
+/// Chosen on the tiled full-scale push file (made from the tuning set push-sim-mixed-dev;
+/// docs/PERFORMANCE.md); at 480 episodes (push-bc, held out) it saved 8 % of the time and
+/// cost 0.02 of accuracy on the seed measured both ways (docs/RESULTS.md).
 pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 
 /// A named set of filter settings.
