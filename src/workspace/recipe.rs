@@ -408,40 +408,30 @@ mod tests {
         );
     }
 
+    /// The setting a refused config names, `None` when the options are accepted.
+    fn refused_setting(options: FilterOptions) -> Option<&'static str> {
+        match options.config(Task::Push) {
+            Err(SiftError::FilterSetting { setting, .. }) => Some(setting),
+            _ => None,
+        }
+    }
+
     #[test]
     fn bad_values_name_their_setting() {
         let growth = FilterOptions {
             max_growth: Some(Some(0.5)),
             ..FilterOptions::default()
         };
-        assert!(matches!(
-            growth.config(Task::Push),
-            Err(SiftError::FilterSetting {
-                setting: "max_growth",
-                ..
-            })
-        ));
+        assert_eq!(refused_setting(growth), Some("max_growth"));
         let steps = FilterOptions {
             max_steps_per_turn: Some(Some(0)),
             ..FilterOptions::default()
         };
-        assert!(matches!(
-            steps.config(Task::Push),
-            Err(SiftError::FilterSetting {
-                setting: "max_steps_per_turn",
-                ..
-            })
-        ));
+        assert_eq!(refused_setting(steps), Some("max_steps_per_turn"));
         let seed = FilterOptions {
             seed_rule: Some(SeedChoice::TopFraction(0.0)),
             ..FilterOptions::default()
         };
-        assert!(matches!(
-            seed.config(Task::Push),
-            Err(SiftError::FilterSetting {
-                setting: "seed_rule",
-                ..
-            })
-        ));
+        assert_eq!(refused_setting(seed), Some("seed_rule"));
     }
 }
