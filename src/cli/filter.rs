@@ -69,8 +69,8 @@ pub enum SeedFromArg {
 /// A named set of settings; the other flags change it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RecipeArg {
-    /// The default, the most robust measured across push and lift from 40 to 240 episodes:
-    /// Sift's classifier loop, then the fused rank of the episodes' return and the last
+    /// The default, the most robust measured across push and lift from 40 to 480 episodes
+    /// and at full scale (push): Sift's classifier loop, then the fused rank of the episodes' return and the last
     /// classifier's mean and min p (the first turn's classifier where the last one drifted
     /// from the return), the return weighing 0.75 on lift and 0.5 on push, cut at the expert
     /// share its classifiers measure where they separate the classes, the top half otherwise.

@@ -32,8 +32,8 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Recipe {
-    /// The default, the most robust measured across push and lift from 40 to 240 episodes
-    /// (docs/RESULTS.md): Sift's classifier loop (min p >= 0.01, real negatives, growth cap
+    /// The default, the most robust measured across push and lift from 40 to 480 episodes
+    /// and at full scale (push) (docs/RESULTS.md): Sift's classifier loop (min p >= 0.01, real negatives, growth cap
     /// x2), then the fused rank of the episodes' return and the last classifier's mean and min
     /// p ([`Statistic::Fused`]; the first turn's classifier where the last one drifted from the
     /// return), cut at the expert share the share check measures ([`crate::filter::share`])
