@@ -70,12 +70,12 @@ pub enum SeedFromArg {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RecipeArg {
     /// The default, the most robust measured across push and lift from 40 to 480 episodes
-    /// and at full scale (push): Sift's classifier loop, then the fused rank of the episodes' return and the last
-    /// classifier's mean and min p (the first turn's classifier where the last one drifted
-    /// from the return), the return weighing 0.75 on lift and 0.5 on push, cut at the expert
-    /// share its classifiers measure where they separate the classes, the top half otherwise.
-    /// Above both return baselines on every push set measured and on most lift sets, not all
-    /// (docs/RESULTS.md).
+    /// and at full scale (push): Sift's classifier loop, then the fused rank of the episodes'
+    /// return and the last classifier's mean and min p (the first turn's classifier where the
+    /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push,
+    /// cut at the expert share its classifiers measure where they separate the classes, the
+    /// top half otherwise. Above both return baselines on every push set measured and on most
+    /// lift sets, not all (docs/RESULTS.md).
     Robust,
     /// The paper's: the mean p, theta_conf 0.96 push / 0.95 lift, synthetic negatives only.
     Paper,

@@ -33,16 +33,16 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 #[serde(rename_all = "snake_case")]
 pub enum Recipe {
     /// The default, the most robust measured across push and lift from 40 to 480 episodes
-    /// and at full scale (push) (docs/RESULTS.md): Sift's classifier loop (min p >= 0.01, real negatives, growth cap
-    /// x2), then the fused rank of the episodes' return and the last classifier's mean and min
-    /// p ([`Statistic::Fused`]; the first turn's classifier where the last one drifted from the
-    /// return), cut at the expert share the share check measures ([`crate::filter::share`])
-    /// where its classifiers separate the classes, at the top half otherwise. The return carries
-    /// lift, where the per-step classifier cannot tell the checkpoints apart: there the
-    /// classifier weighs
-    /// [`LIFT_CLASSIFIER_WEIGHT`] and the return the rest; the classifier carries push, where
-    /// experts fail and weak checkpoints succeed: there the two weigh the same. Each
-    /// classifier's turn trains at most [`ROBUST_MAX_STEPS_PER_TURN`] steps.
+    /// and at full scale (push; docs/RESULTS.md): Sift's classifier loop (min p >= 0.01, real
+    /// negatives, growth cap x2), then the fused rank of the episodes' return and the last
+    /// classifier's mean and min p ([`Statistic::Fused`]; the first turn's classifier where
+    /// the last one drifted from the return), cut at the expert share the share check measures
+    /// ([`crate::filter::share`]) where its classifiers separate the classes, at the top half
+    /// otherwise. The return carries lift, where the per-step classifier cannot tell the
+    /// checkpoints apart: there the classifier weighs [`LIFT_CLASSIFIER_WEIGHT`] and the
+    /// return the rest; the classifier carries push, where experts fail and weak checkpoints
+    /// succeed: there the two weigh the same. Each classifier's turn trains at most
+    /// [`ROBUST_MAX_STEPS_PER_TURN`] steps.
     #[default]
     Robust,
     /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
