@@ -538,7 +538,9 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     .on_hover_text(
                         "The classifier's weight in the fused rank; the return's is 1 minus it. \
                          The default leans on the return on lift (0.25) and weighs both the \
-                         same on push (0.5)",
+                         same on push (0.5), where it raises the classifier to 0.9 when the \
+                         share check's classifiers separate at 0.85 or more. A weight set here \
+                         holds throughout",
                     );
                     if w != f.classifier_weight.unwrap_or(recipe_weight) {
                         f.classifier_weight = Some(w);

@@ -72,10 +72,11 @@ pub enum RecipeArg {
     /// The default, the most robust measured across push and lift from 40 to 480 episodes
     /// and at full scale (push): Sift's classifier loop, then the fused rank of the episodes'
     /// return and the last classifier's mean and min p (the first turn's classifier where the
-    /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push,
-    /// cut at the expert share its classifiers measure where they separate the classes, the
-    /// top half otherwise. Above both return baselines on every push set measured and on most
-    /// lift sets, not all (docs/RESULTS.md).
+    /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push
+    /// (0.1 where the share check's classifiers separate at 0.85 or more), cut at the expert
+    /// share its classifiers measure where they separate the classes, the top half otherwise.
+    /// Above both return baselines on every push set measured and on most lift sets, not all
+    /// (docs/RESULTS.md).
     Robust,
     /// The paper's: the mean p, theta_conf 0.96 push / 0.95 lift, synthetic negatives only.
     Paper,
@@ -113,8 +114,10 @@ pub struct FilterArgs {
     #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
     /// The classifier's weight in the fused rank the default selects by, in [0, 1]; the
-    /// return's is 1 minus it (default: 0.5 on push, 0.25 on lift, where the return separates
-    /// better than the per-step classifier). Review labels keep it and set the threshold.
+    /// return's is 1 minus it (default: 0.5 on push, raised to 0.9 where the share check's
+    /// classifiers separate at 0.85 or more; 0.25 on lift, where the return separates better
+    /// than the per-step classifier). A weight given here holds throughout. Review labels keep
+    /// it and set the threshold.
     #[arg(long)]
     classifier_weight: Option<f64>,
     /// Cut the fused rank at the top half instead of measuring the expert share (the

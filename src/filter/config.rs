@@ -277,6 +277,20 @@ pub enum Threshold {
     },
 }
 
+/// When the fused rank leans further on the classifier: where the share check
+/// ([`crate::filter::share`]) fits a separation of at least `min_separation`, so that
+/// classifiers trained on the fused rank's own split tell its two sides apart that well, the
+/// rank the cut goes on is re-made with the classifier at `classifier_weight`. The separation
+/// is label-free and measured on the run's own data: a small set, or a task whose per-step
+/// evidence is weak, fits a low one and keeps the recipe's weight (docs/RESULTS.md).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrustedClassifier {
+    /// The share check's fitted separation (an AUC in [0.5, 1]) from which it applies.
+    pub min_separation: f64,
+    /// The classifier's weight in the fused rank there, in [0, 1].
+    pub classifier_weight: f64,
+}
+
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed
 /// (top 10 %) and thresholds, 20 of the winners' epochs a turn, at most 5 turns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -356,6 +370,10 @@ pub struct FilterConfig {
     /// 0.5, the equal sum.
     #[serde(default = "default_classifier_weight")]
     pub classifier_weight: f64,
+    /// A larger classifier weight for a run whose classifier proved itself without labels
+    /// (`None`: `classifier_weight` throughout). Files written before it existed: `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trusted_classifier: Option<TrustedClassifier>,
     /// After the fusion and without review labels, measure the expert share from the
     /// classifier's self-consistency ([`crate::filter::share`]) and cut the fused ranking
     /// there where the classifier separates well enough; the top half otherwise. Files
@@ -400,6 +418,7 @@ impl FilterConfig {
             folds: 1,
             final_fusion: false,
             classifier_weight: EQUAL_WEIGHT,
+            trusted_classifier: None,
             estimate_share: false,
             seed: 0,
             precision: Precision::Bf16,

@@ -17,6 +17,7 @@ pub mod share;
 
 pub use config::{
     EpochSize, FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold,
+    TrustedClassifier,
 };
 pub use run::{
     Diagnostics, EpisodeScore, FilterOutcome, FilterResult, Progress, ReviewLabels, ReviewRecord,

@@ -171,14 +171,22 @@ pub struct FilterResult {
 
 impl FilterResult {
     /// The classifier's weight in the fused rank this result selected by: the review's
-    /// calibration where labels chose it, else the config's; `None` when it selected by
-    /// another statistic.
+    /// calibration where labels chose it, else the share check's where it trusted the
+    /// classifier ([`FilterConfig::trusted_classifier`]), else the config's; `None` when it
+    /// selected by another statistic.
     pub fn fused_classifier_weight(&self) -> Option<f64> {
         (self.statistic == Statistic::Fused).then(|| {
+            let trusted = self
+                .diagnostics
+                .as_ref()
+                .and_then(|d| d.share.as_ref())
+                .and_then(|s| s.classifier_weight);
             self.review
                 .as_ref()
                 .and_then(|r| r.calibration)
-                .map_or(self.config.classifier_weight, |c| c.classifier_weight)
+                .map(|c| c.classifier_weight)
+                .or(trusted)
+                .unwrap_or(self.config.classifier_weight)
         })
     }
 }
@@ -1495,9 +1503,20 @@ fn run_on_pool(
         } else if config.estimate_share {
             // No labels: the classifier's self-consistency says how many are expert, where it
             // separates the classes well enough to say it; otherwise the top half.
-            let estimate = share_check(ds, config, &scores, &sampling, cancel, progress)?;
+            let mut estimate = share_check(ds, config, &scores, &sampling, cancel, progress)?;
             if estimate.used {
                 theta = 1.0 - estimate.share;
+            }
+            // Classifiers that learn the fused rank's own split that well are per-step
+            // evidence worth more than the recipe's weight gives it; the share stays the
+            // one measured, the ranks it cuts are re-made.
+            if let Some(trusted) = config.trusted_classifier
+                && estimate.separation >= trusted.min_separation
+                && trusted.classifier_weight != weight
+            {
+                weight = trusted.classifier_weight;
+                set_fused(&mut scores, &returns, weight);
+                estimate.classifier_weight = Some(weight);
             }
             share_estimate = Some(estimate);
         }
@@ -1610,7 +1629,7 @@ mod tests {
     use super::*;
     use crate::dataset::layout::ACTION_DIM;
     use crate::dataset::{Episode, Layout, LayoutKind, Origin, Task};
-    use crate::filter::{EpochSize, NegativeMix, SeedRule};
+    use crate::filter::{EpochSize, NegativeMix, SeedRule, TrustedClassifier};
 
     /// 40 episodes of 60 steps: experts (every third episode, and high return) act as a fixed
     /// function of the state; the others act at random.
@@ -1921,6 +1940,42 @@ mod tests {
         assert!((10..=18).contains(&n_selected), "{n_selected}");
         let wrong = selected.iter().zip(&expert).filter(|(s, x)| s != x).count();
         assert!(wrong <= 4, "{wrong} wrong: {selected:?}");
+        assert_eq!(share.classifier_weight, None);
+        assert_eq!(r.fused_classifier_weight(), Some(config.classifier_weight));
+        // A classifier that separates that well is trusted where the config says so: the same
+        // share, cut on the ranks of the classifier alone.
+        let trusting = |min_separation: f64| {
+            let config = FilterConfig {
+                trusted_classifier: Some(TrustedClassifier {
+                    min_separation,
+                    classifier_weight: 1.0,
+                }),
+                ..config.clone()
+            };
+            run(&ds, &config, &AtomicBool::new(false), &mut |_| {})
+                .unwrap()
+                .result
+        };
+        let t = trusting(share.separation);
+        let t_share = t.diagnostics.as_ref().unwrap().share.clone().unwrap();
+        assert_eq!((t_share.share, t.theta_conf), (share.share, r.theta_conf));
+        assert_eq!(t_share.classifier_weight, Some(1.0));
+        assert_eq!(t.fused_classifier_weight(), Some(1.0));
+        let view = classifier_view(&t.episodes);
+        for a in &t.episodes {
+            for b in &t.episodes {
+                if view[a.index] < view[b.index] {
+                    assert!(a.fused.unwrap() < b.fused.unwrap(), "{a:?} {b:?}");
+                }
+            }
+        }
+        // Below the config's separation the recipe's weight stays: the same result as without.
+        let untrusted = trusting(share.separation + 1e-9);
+        assert_eq!(untrusted.episodes, r.episodes);
+        assert_eq!(
+            untrusted.fused_classifier_weight(),
+            Some(config.classifier_weight)
+        );
         // Labels set the cut instead: no check.
         let reviewed = run_reviewed(
             &ds,

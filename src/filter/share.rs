@@ -60,6 +60,11 @@ pub struct ShareEstimate {
     /// the separation is at least [`MIN_SEPARATION`] and the share inside the candidates'
     /// range. Otherwise the top half.
     pub used: bool,
+    /// The classifier weight the cut was made on where the separation made the run trust its
+    /// classifier more than the recipe's weight ([`crate::filter::TrustedClassifier`]);
+    /// absent otherwise (and in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub classifier_weight: Option<f64>,
     /// The measured points the fit is of.
     pub curve: Vec<SharePoint>,
 }
@@ -120,6 +125,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         share,
         separation,
         used,
+        classifier_weight: None,
         curve: points.to_vec(),
     }
 }

@@ -30,7 +30,8 @@ use crate::formats::{self, Overwrite, ReadOptions};
 use crate::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis};
 
 pub use recipe::{
-    FilterOptions, NegativeKinds, ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice, ThresholdChoice,
+    FilterOptions, NegativeKinds, PUSH_TRUSTED_CLASSIFIER, ROBUST_MAX_STEPS_PER_TURN, Recipe,
+    SeedChoice, ThresholdChoice,
 };
 
 /// Which result file opens with a dataset.
@@ -560,7 +561,7 @@ pub fn short_decimal(x: f64, places: usize) -> String {
 /// What the label-free default's cut stands on, one sentence for both front ends: the share
 /// the classifier's self-consistency measured, or the top half and why.
 pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
-    if share.used {
+    let mut sentence = if share.used {
         format!(
             "cut at the expert share {}, where classifiers trained on splits of the fused rank \
              agree best with their split (separation {}); labels from a review set it instead",
@@ -575,7 +576,14 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(share.separation, 2),
             short_decimal(crate::filter::share::MIN_SEPARATION, 2),
         )
+    };
+    if let Some(w) = share.classifier_weight {
+        sentence.push_str(&format!(
+            "; separated that well, the classifier weighs {} in the rank that is cut",
+            short_decimal(w, 2)
+        ));
     }
+    sentence
 }
 
 #[cfg(test)]
@@ -599,11 +607,20 @@ mod short_decimal_tests {
             share: 0.37,
             separation: 0.88,
             used: true,
+            classifier_weight: None,
             curve: Vec::new(),
         };
         let used = super::share_sentence(&share);
         assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
         assert!(used.contains("separation 0.88"), "{used}");
+        assert!(!used.contains("weighs"), "{used}");
+        share.classifier_weight = Some(0.75);
+        let trusted = super::share_sentence(&share);
+        assert!(
+            trusted.ends_with("the classifier weighs 0.75 in the rank that is cut"),
+            "{trusted}"
+        );
+        share.classifier_weight = None;
         share.used = false;
         share.separation = 0.62;
         let half = super::share_sentence(&share);

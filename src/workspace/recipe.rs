@@ -8,7 +8,9 @@ use crate::dataset::Task;
 use crate::error::{Result, SiftError};
 use crate::filter::config::{ADAPTIVE_CAP, REAL_NEGATIVE_WEIGHT};
 use crate::filter::fusion::EQUAL_WEIGHT;
-use crate::filter::{EpochSize, FilterConfig, NegativeMix, SeedRule, Statistic, Threshold};
+use crate::filter::{
+    EpochSize, FilterConfig, NegativeMix, SeedRule, Statistic, Threshold, TrustedClassifier,
+};
 use crate::nn::Precision;
 
 /// The classifier's weight in the default recipe's fused rank on lift (the return's: 0.75).
@@ -28,6 +30,18 @@ pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 /// cost 0.02 of accuracy on the seed measured both ways (docs/RESULTS.md).
 pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 
+/// Where the default trusts the push classifier more ([`FilterConfig::trusted_classifier`]):
+/// from a share-check separation of 0.85 the fused rank the cut goes on weighs the classifier
+/// 0.9 and the return 0.1. Chosen on the push tuning sets (docs/RESULTS.md): the runs that
+/// fitted 0.90-1.0 (push-sim-mixed-dev, push-tune-big, one seed of the built-in sample) ranked
+/// better the more the classifier weighed, up to 0.9 (1.0 lost on the sample); the two that
+/// fitted 0.78-0.80 (the sample's other seeds) lost up to 0.10 from any weight above 0.6. The
+/// separation is measured on the run's own data: the threshold sits between the two groups.
+pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
+    min_separation: 0.85,
+    classifier_weight: 0.9,
+};
+
 /// A named set of filter settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -41,8 +55,9 @@ pub enum Recipe {
     /// otherwise. The return carries lift, where the per-step classifier cannot tell the
     /// checkpoints apart: there the classifier weighs [`LIFT_CLASSIFIER_WEIGHT`] and the
     /// return the rest; the classifier carries push, where experts fail and weak checkpoints
-    /// succeed: there the two weigh the same. Each classifier's turn trains at most
-    /// [`ROBUST_MAX_STEPS_PER_TURN`] steps.
+    /// succeed: there the two weigh the same, and the classifier 0.9 where the share check's
+    /// classifiers separate well ([`PUSH_TRUSTED_CLASSIFIER`]). Each classifier's turn trains
+    /// at most [`ROBUST_MAX_STEPS_PER_TURN`] steps.
     #[default]
     Robust,
     /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
@@ -86,6 +101,9 @@ impl Recipe {
                     Task::Push | Task::Generic => EQUAL_WEIGHT,
                     Task::Lift => LIFT_CLASSIFIER_WEIGHT,
                 };
+                // Measured on push only: on lift no share check fitted a separation that
+                // high, and another robot's data has no measurement.
+                config.trusted_classifier = (task == Task::Push).then_some(PUSH_TRUSTED_CLASSIFIER);
             }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
@@ -286,7 +304,9 @@ impl FilterOptions {
                     ),
                 ));
             }
+            // A weight the user sets is the weight used.
             config.classifier_weight = w;
+            config.trusted_classifier = None;
         }
         if let Some(estimate) = self.estimate_share {
             config.estimate_share = estimate;
@@ -331,6 +351,21 @@ mod tests {
         assert_eq!(
             options(0.8).config(Task::Lift).unwrap().classifier_weight,
             0.8
+        );
+        // The push default trusts a classifier that separates well; a weight set by hand
+        // holds throughout.
+        assert_eq!(
+            Recipe::Robust.config(Task::Push).trusted_classifier,
+            Some(PUSH_TRUSTED_CLASSIFIER)
+        );
+        for task in [Task::Lift, Task::Generic] {
+            assert_eq!(Recipe::Robust.config(task).trusted_classifier, None);
+        }
+        assert_eq!(Recipe::Sift.config(Task::Push).trusted_classifier, None);
+        let fixed = options(0.5).config(Task::Push).unwrap();
+        assert_eq!(
+            (fixed.classifier_weight, fixed.trusted_classifier),
+            (0.5, None)
         );
         for bad in [-0.1, 1.5, f64::NAN] {
             let err = options(bad).config(Task::Push).unwrap_err().to_string();
