@@ -545,6 +545,20 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     if w != f.classifier_weight.unwrap_or(recipe_weight) {
                         f.classifier_weight = Some(w);
                     }
+                    // The recipe's weight is not the whole story where it trusts a classifier
+                    // that separates well: say what the run may weigh instead.
+                    let trusted = task
+                        .and_then(|t| sift::workspace::Recipe::Robust.config(t).trusted_classifier);
+                    if let Some(t) = trusted
+                        && f.classifier_weight.is_none()
+                        && f.estimate_share
+                    {
+                        ui.weak(format!(
+                            "{} where separated at {}+",
+                            short_decimal(t.classifier_weight, 2),
+                            short_decimal(t.min_separation, 2)
+                        ));
+                    }
                 });
                 ui.checkbox(&mut f.estimate_share, "measure the expert share")
                     .on_hover_text(
