@@ -625,6 +625,46 @@ fn the_form_bounds_a_turns_steps_by_default_and_unticking_trains_every_epoch() {
 }
 
 #[test]
+fn the_form_says_what_the_push_default_weighs_where_its_classifier_separates() {
+    let mut h = loaded_sample();
+    let trusted = "0.9 where separated at 0.85+";
+    assert!(
+        h.query_by_label(trusted).is_some(),
+        "the push default's trusted weight shows"
+    );
+    let config = h
+        .state()
+        .state
+        .filter_form
+        .options()
+        .config(sift::dataset::Task::Push)
+        .unwrap();
+    assert_eq!(
+        config.trusted_classifier,
+        Some(sift::workspace::PUSH_TRUSTED_CLASSIFIER)
+    );
+    // Without the share check there is no separation to trust.
+    h.get_by_label("measure the expert share").click();
+    h.run_steps(2);
+    assert!(h.query_by_label(trusted).is_none());
+    h.get_by_label("measure the expert share").click();
+    h.run_steps(2);
+    assert!(h.query_by_label(trusted).is_some());
+    // A weight the analyst sets holds throughout.
+    let mut form = h.state().state.filter_form.clone();
+    form.classifier_weight = Some(0.6);
+    h.state_mut().push(Command::EditFilter(form));
+    h.run_steps(2);
+    assert!(h.query_by_label(trusted).is_none());
+    let form = &h.state().state.filter_form;
+    let config = form.options().config(sift::dataset::Task::Push).unwrap();
+    assert_eq!(
+        (config.classifier_weight, config.trusted_classifier),
+        (0.6, None)
+    );
+}
+
+#[test]
 fn a_filter_run_from_the_app_updates_the_views_per_turn() {
     let mut h = loaded_sample();
     let mut form = h.state().state.filter_form.clone();
