@@ -383,20 +383,28 @@ pub fn run_checks(ds: &Dataset) -> CheckReport {
     );
 
     let q = layout.range(FieldName::ObjectOrientation);
+    let (low, high) = layout.obs_bounds();
+    let (kp_low, kp_high) = (&low[kp.clone()], &high[kp.clone()]);
     push(
         "keypoints_pose",
         "the 8 keypoints are the corners of the cube at the stored position and orientation",
         Severity::Error,
         count_rows(eps, |r, _, _| {
             let row = row(r);
-            let expected = keypoints::keypoints_from_pose(&row[op.clone()], &row[q.clone()]);
+            let mut expected = keypoints::keypoints_from_pose(&row[op.clone()], &row[q.clone()]);
+            // The official loader clips observations to the observation space: a corner of a
+            // tilted cube that sinks a few micrometres into the floor in the simulator is
+            // stored at z = 0 (seen in datagen output: 5 rows in 180,000). The stored corner
+            // is the clipped one, so the expected corner is clipped too.
+            for (e, (&lo, &hi)) in expected.iter_mut().zip(kp_low.iter().zip(kp_high)) {
+                *e = e.clamp(lo, hi);
+            }
             max_abs_diff(&expected, &row[kp.clone()]) > DERIVED_TOL
         }),
     );
 
     let jp = layout.range(FieldName::JointPosition);
     let tp = layout.range(FieldName::FingertipPosition);
-    let (low, high) = layout.obs_bounds();
     let (jp_low, jp_high) = (&low[jp.clone()], &high[jp.clone()]);
     push(
         "fingertip_kinematics",
@@ -525,5 +533,37 @@ mod tests {
         let report = run_checks(&with_observations(&ds, obs));
         let fk = named(&report, "fingertip_kinematics");
         assert_eq!((fk.violations, fk.first_row), (1, Some(6)));
+    }
+
+    #[test]
+    fn a_corner_clipped_to_the_floor_is_not_a_keypoint_error() {
+        let ds = synthetic_push(2, 5);
+        let layout = ds.layout().clone();
+        let d = layout.obs_dim();
+        let (op, q) = (
+            layout.range(FieldName::ObjectPosition),
+            layout.range(FieldName::ObjectOrientation),
+        );
+        let kp = layout.range(FieldName::ObjectKeypoints);
+        let mut obs = ds.observations().to_vec();
+        // Row 2: the cube sunk 0.5 mm into the floor, its corners below it stored at z = 0 as
+        // the loader clips them. Row 5: one corner moved by 1 mm, a real mismatch.
+        obs[2 * d + op.start + 2] = CUBE_HALF_SIDE_M - 5e-4;
+        let row = &obs[2 * d..3 * d];
+        let corners = keypoints::keypoints_from_pose(&row[op.clone()], &row[q.clone()]);
+        let below = corners
+            .iter()
+            .skip(2)
+            .step_by(3)
+            .filter(|&&z| z < -1e-4)
+            .count();
+        assert!(below >= 1, "some corner sinks below the floor: {corners:?}");
+        for (i, c) in corners.iter().enumerate() {
+            obs[2 * d + kp.start + i] = if i % 3 == 2 { c.max(0.0) } else { *c };
+        }
+        obs[5 * d + kp.start + 3] += 1e-3;
+        let report = run_checks(&with_observations(&ds, obs));
+        let k = named(&report, "keypoints_pose");
+        assert_eq!((k.violations, k.first_row), (1, Some(5)));
     }
 }
