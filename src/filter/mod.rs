@@ -5,10 +5,12 @@
 //! The paper's and the winners' recipe with a fixed or adaptive threshold, Sift's
 //! (`workspace::Recipe::Sift`: the episode's min p, real negatives, a growth cap), and the
 //! default (`workspace::Recipe::Robust`: Sift's loop, then the rank of the return fused with
-//! the classifier's, [`fusion`]). Every run reports per-episode uncertainty and label-free
-//! diagnostics. An analyst's review labels ([`ReviewLabels`]) are positives and negatives in
-//! every turn, select themselves, and choose the fusion's weight. The run is
-//! pure, seeded and cancellable, and reports progress through a callback.
+//! the classifier's, [`fusion`], cut at the expert share [`share`] measures; where that check's
+//! classifiers separate well, the rank leans on the classifier, [`TrustedClassifier`]). Every
+//! run reports per-episode uncertainty and label-free diagnostics. An analyst's review labels
+//! ([`ReviewLabels`]) are positives and negatives in every turn, select themselves, and set
+//! the fusion's threshold. The run is pure, seeded and cancellable, and reports progress
+//! through a callback.
 
 pub mod config;
 pub mod fusion;

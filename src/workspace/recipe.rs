@@ -101,8 +101,9 @@ impl Recipe {
                     Task::Push | Task::Generic => EQUAL_WEIGHT,
                     Task::Lift => LIFT_CLASSIFIER_WEIGHT,
                 };
-                // Measured on push only: on lift no share check fitted a separation that
-                // high, and another robot's data has no measurement.
+                // Measured on push only: lift's checks fitted at most 0.87, where the return
+                // still ranked better than the fused rank (lift-hold-2), and another robot's
+                // data has no measurement.
                 config.trusted_classifier = (task == Task::Push).then_some(PUSH_TRUSTED_CLASSIFIER);
             }
             Recipe::Sift => {
