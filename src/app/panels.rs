@@ -523,11 +523,15 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 });
                 ui.horizontal(|ui| {
                     let task = state.data.as_ref().map(|d| d.task());
-                    let recipe_weight = task.map_or(sift::filter::fusion::EQUAL_WEIGHT, |t| {
-                        sift::workspace::Recipe::Robust.config(t).classifier_weight
-                    });
+                    // The default recipe for this data, built once a frame: its weight and
+                    // the trusted weight it may switch to.
+                    let recipe = task.map(|t| sift::workspace::Recipe::Robust.config(t));
+                    let recipe_weight = recipe
+                        .as_ref()
+                        .map_or(sift::filter::fusion::EQUAL_WEIGHT, |c| c.classifier_weight);
                     let mut w = f.classifier_weight.unwrap_or(recipe_weight);
                     let label = ui.label("classifier weight");
+                    let trusted = sift::workspace::PUSH_TRUSTED_CLASSIFIER;
                     ui.add(
                         egui::DragValue::new(&mut w)
                             .range(0.0..=1.0)
@@ -535,21 +539,23 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                             .fixed_decimals(2),
                     )
                     .labelled_by(label.id)
-                    .on_hover_text(
+                    .on_hover_text(format!(
                         "The classifier's weight in the fused rank; the return's is 1 minus it. \
-                         The default leans on the return on lift (0.25) and weighs both the \
-                         same on push (0.5), where it raises the classifier to 0.9 when the \
-                         share check's classifiers separate at 0.85 or more. A weight set here \
+                         The default leans on the return on lift ({}) and weighs both the \
+                         same on push ({}), where it raises the classifier to {} when the \
+                         share check's classifiers separate at {} or more. A weight set here \
                          holds throughout",
-                    );
+                        short_decimal(sift::workspace::LIFT_CLASSIFIER_WEIGHT, 2),
+                        short_decimal(sift::filter::fusion::EQUAL_WEIGHT, 2),
+                        short_decimal(trusted.classifier_weight, 2),
+                        short_decimal(trusted.min_separation, 2),
+                    ));
                     if w != f.classifier_weight.unwrap_or(recipe_weight) {
                         f.classifier_weight = Some(w);
                     }
                     // The recipe's weight is not the whole story where it trusts a classifier
                     // that separates well: say what the run may weigh instead.
-                    let trusted = task
-                        .and_then(|t| sift::workspace::Recipe::Robust.config(t).trusted_classifier);
-                    if let Some(t) = trusted
+                    if let Some(t) = recipe.and_then(|c| c.trusted_classifier)
                         && f.classifier_weight.is_none()
                         && f.estimate_share
                     {

@@ -30,8 +30,8 @@ use crate::formats::{self, Overwrite, ReadOptions};
 use crate::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis};
 
 pub use recipe::{
-    FilterOptions, NegativeKinds, PUSH_TRUSTED_CLASSIFIER, ROBUST_MAX_STEPS_PER_TURN, Recipe,
-    SeedChoice, ThresholdChoice,
+    FilterOptions, LIFT_CLASSIFIER_WEIGHT, NegativeKinds, PUSH_TRUSTED_CLASSIFIER,
+    ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice, ThresholdChoice,
 };
 
 /// Which result file opens with a dataset.
