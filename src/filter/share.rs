@@ -21,6 +21,14 @@
 //! 0.55-0.65 on the lift tuning sets, the share anywhere) and the top half stays; where the
 //! lift classifier separates a little better (A 0.74-0.78) its curve still peaks at the share.
 //!
+//! The model has one learnable split; a mixed dataset can have two: where a weak policy nearly
+//! as good as the expert ranks just below it, the split that labels that policy expert too is
+//! learnable, the points past the share stay high and the fit leans above the share (0.12-0.16
+//! on push-tune-lean). Where the run trusts its classifier, the check runs again on the trusted
+//! rank, whose curve peaks sharply (AUC 0.94-0.98 at the peak), and [`peak_share`] cuts at
+//! the candidate learnt best ([`TrustedShare`]): at most a candidate step (0.1) from the
+//! share, where the fit could be further.
+//!
 //! Pure and deterministic; the classifiers are trained in [`super::run`].
 
 use serde::{Deserialize, Serialize};
@@ -67,6 +75,43 @@ pub struct ShareEstimate {
     pub classifier_weight: Option<f64>,
     /// The measured points the fit is of.
     pub curve: Vec<SharePoint>,
+    /// The check measured again on the trusted rank, where the config asks for it
+    /// ([`crate::filter::TrustedClassifier::recheck_share`]): its peak sets the cut instead of
+    /// `share`. Absent otherwise (and in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trusted: Option<TrustedShare>,
+}
+
+/// The share check measured on the rank that trusts the classifier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrustedShare {
+    /// The candidate share whose split the cross-fitted classifiers learnt best: the cut.
+    pub share: f64,
+    /// The measured points.
+    pub curve: Vec<SharePoint>,
+}
+
+impl ShareEstimate {
+    /// The share the run cut at where it used the check: the trusted rank's peak, else the fit.
+    pub fn cut_share(&self) -> f64 {
+        self.trusted.as_ref().map_or(self.share, |t| t.share)
+    }
+}
+
+/// The candidate share whose split was learnt best (ties keep the smaller share); `None`
+/// without points. On a rank that orders the classes well (the trusted rank, separation near
+/// 1) the curve peaks at the candidate nearest the share, and the points beyond it stay high
+/// where a weak policy nearly as good as the expert ranks just below it (the split that
+/// includes that policy is learnable too): the peak, not a fit of the model's symmetric shape,
+/// is the one the data shows.
+pub fn peak_share(points: &[SharePoint]) -> Option<f64> {
+    points
+        .iter()
+        .fold(None::<SharePoint>, |best, p| match best {
+            Some(b) if b.consistency >= p.consistency => Some(b),
+            _ => Some(*p),
+        })
+        .map(|p| p.share)
 }
 
 /// The model's shape `g(s, pi)` in [0, 1]: 1 at `s = pi`, falling linearly in the fraction of
@@ -127,6 +172,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         used,
         classifier_weight: None,
         curve: points.to_vec(),
+        trusted: None,
     }
 }
 
@@ -199,7 +245,41 @@ mod tests {
         assert!((fit.separation - 0.91).abs() < 0.02, "{fit:?}");
     }
 
+    #[test]
+    fn the_trusted_rank_s_curve_is_cut_at_its_peak_where_the_fit_leans_high() {
+        // push-tune-lean (40 % expert, 20 % a weak policy nearly as good ranked below it), the
+        // default's seed 0, the check again on the trusted rank: the points past the peak stay
+        // high and the symmetric fit leans to 0.48; the peak is the share.
+        let points = measured([0.817, 0.926, 0.977, 0.946, 0.946, 0.893, 0.852]);
+        assert!(fit_share(&points).share > 0.45, "{:?}", fit_share(&points));
+        assert_eq!(peak_share(&points), Some(0.4));
+        // Ties keep the smaller share; no points, no peak.
+        let tied = measured([0.6, 0.9, 0.9, 0.7, 0.6, 0.6, 0.6]);
+        assert_eq!(peak_share(&tied), Some(0.3));
+        assert_eq!(peak_share(&[]), None);
+        let estimate = ShareEstimate {
+            trusted: Some(TrustedShare {
+                share: 0.4,
+                curve: points.clone(),
+            }),
+            ..fit_share(&points)
+        };
+        assert_eq!(estimate.cut_share(), 0.4);
+        assert_eq!(fit_share(&points).cut_share(), fit_share(&points).share);
+    }
+
     proptest! {
+        #[test]
+        // The model's noiseless curve peaks at one of the two candidates either side of the
+        // share, whatever the separation: the cut is at most one candidate step off.
+        fn the_peak_of_a_noiseless_curve_is_a_candidate_beside_the_share(
+            pi in 0.2f64..0.8,
+            a in 0.6f64..1.0,
+        ) {
+            let peak = peak_share(&curve(pi, a, &[])).unwrap_or(f64::NAN);
+            prop_assert!((peak - pi).abs() <= 0.1 + 1e-9, "{} {}", peak, pi);
+        }
+
         #[test]
         // Shares with candidates on both sides: at or beyond the last candidate the model's
         // curves for different shares are proportional, and only the bound on A tells them
