@@ -289,6 +289,13 @@ pub struct TrustedClassifier {
     pub min_separation: f64,
     /// The classifier's weight in the fused rank there, in [0, 1].
     pub classifier_weight: f64,
+    /// Whether the share is measured again on the re-made rank and the cut set at the
+    /// candidate share whose split its classifiers learn best ([`crate::filter::share::peak_share`]).
+    /// The fit of the first check, on the recipe's rank, leans high where a weak policy ranks
+    /// just below the expert: the split that includes it is learnable too. Files written before
+    /// it existed: no.
+    #[serde(default)]
+    pub recheck_share: bool,
 }
 
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed

@@ -6,7 +6,8 @@
 //! (`workspace::Recipe::Sift`: the episode's min p, real negatives, a growth cap), and the
 //! default (`workspace::Recipe::Robust`: Sift's loop, then the rank of the return fused with
 //! the classifier's, [`fusion`], cut at the expert share [`share`] measures; where that check's
-//! classifiers separate well, the rank leans on the classifier, [`TrustedClassifier`]). Every
+//! classifiers separate well, the rank leans on the classifier and the share is measured again
+//! on it, [`TrustedClassifier`]). Every
 //! run reports per-episode uncertainty and label-free diagnostics. An analyst's review labels
 //! ([`ReviewLabels`]) are positives and negatives in every turn, select themselves, and set
 //! the fusion's threshold. The run is pure, seeded and cancellable, and reports progress

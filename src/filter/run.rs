@@ -13,7 +13,9 @@ use super::fusion::{
     Calibration, Fit, ReviewThreshold, ViewSeparation, auc, calibrate, rank_scores, standardise,
     weighted_fused_quantiles,
 };
-use super::share::{CANDIDATE_SHARES, ShareEstimate, SharePoint, fit_share};
+use super::share::{
+    CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share,
+};
 use crate::dataset::Dataset;
 use crate::dataset::stats::episode_stats;
 use crate::error::{Result, SiftError};
@@ -1044,15 +1046,16 @@ const SHARE_CHECK_MAX_STEPS: usize = 400;
 /// The share check ([`super::share`]): for each candidate share, the top of the fused ranking
 /// labelled expert and the rest not, classifiers cross-fitted by episode over
 /// [`SHARE_CHECK_FOLDS`] folds (each episode scored by the one that did not train on it), and
-/// their ranking AUC against the candidate labels; then the fit.
-fn share_check(
+/// their ranking AUC against the candidate labels: the measured points (none where the data
+/// has too few episodes to split).
+fn share_points(
     ds: &Dataset,
     config: &FilterConfig,
     scores: &[EpisodeScore],
     sampling: &Sampling<'_>,
     cancel: &AtomicBool,
     progress: &mut (dyn FnMut(Progress) + Send),
-) -> Result<ShareEstimate> {
+) -> Result<Vec<SharePoint>> {
     let fused: Vec<f64> = scores
         .iter()
         .map(|s| s.statistic(Statistic::Fused))
@@ -1065,7 +1068,7 @@ fn share_check(
     let sample: Vec<usize> = by_rank.iter().copied().step_by(stride).collect();
     let n = sample.len();
     if n < 2 * CANDIDATE_SHARES.len() {
-        return Ok(fit_share(&[]));
+        return Ok(Vec::new());
     }
     let fold = deal_folds(n, SHARE_CHECK_FOLDS, config.seed ^ 0x5A4E_C4EC);
     let mut points = Vec::with_capacity(CANDIDATE_SHARES.len());
@@ -1128,7 +1131,7 @@ fn share_check(
             consistency: (auc(&mean_p, &is_expert) + auc(&min_p, &is_expert)) / 2.0,
         });
     }
-    Ok(fit_share(&points))
+    Ok(points)
 }
 
 /// The mean and the minimum of p(expert) over one episode's steps under `net` (eval mode).
@@ -1503,7 +1506,9 @@ fn run_on_pool(
         } else if config.estimate_share {
             // No labels: the classifier's self-consistency says how many are expert, where it
             // separates the classes well enough to say it; otherwise the top half.
-            let mut estimate = share_check(ds, config, &scores, &sampling, cancel, progress)?;
+            let mut estimate = fit_share(&share_points(
+                ds, config, &scores, &sampling, cancel, progress,
+            )?);
             if estimate.used {
                 theta = 1.0 - estimate.share;
             }
@@ -1517,6 +1522,15 @@ fn run_on_pool(
                 weight = trusted.classifier_weight;
                 set_fused(&mut scores, &returns, weight);
                 estimate.classifier_weight = Some(weight);
+                // The first check labelled its splits by the recipe's rank; on the trusted
+                // rank the split at the share is learnt best, and the peak places it.
+                if trusted.recheck_share && estimate.used {
+                    let curve = share_points(ds, config, &scores, &sampling, cancel, progress)?;
+                    if let Some(share) = peak_share(&curve) {
+                        theta = 1.0 - share;
+                        estimate.trusted = Some(TrustedShare { share, curve });
+                    }
+                }
             }
             share_estimate = Some(estimate);
         }
@@ -1944,22 +1958,51 @@ mod tests {
         assert_eq!(r.fused_classifier_weight(), Some(config.classifier_weight));
         // A classifier that separates that well is trusted where the config says so: the same
         // share, cut on the ranks of the classifier alone.
-        let trusting = |min_separation: f64| {
+        let trusting_with = |min_separation: f64, recheck_share: bool| {
             let config = FilterConfig {
                 trusted_classifier: Some(TrustedClassifier {
                     min_separation,
                     classifier_weight: 1.0,
+                    recheck_share,
                 }),
                 ..config.clone()
             };
-            run(&ds, &config, &AtomicBool::new(false), &mut |_| {})
-                .unwrap()
-                .result
+            let mut checks = 0;
+            let r = run(&ds, &config, &AtomicBool::new(false), &mut |p| {
+                checks += usize::from(matches!(p, Progress::ShareCheck { .. }));
+            })
+            .unwrap()
+            .result;
+            (r, checks)
         };
+        let trusting = |min_separation: f64| trusting_with(min_separation, false).0;
         let t = trusting(share.separation);
         let t_share = t.diagnostics.as_ref().unwrap().share.clone().unwrap();
         assert_eq!((t_share.share, t.theta_conf), (share.share, r.theta_conf));
         assert_eq!(t_share.classifier_weight, Some(1.0));
+        assert_eq!(t_share.trusted, None);
+        // Measured again on the trusted rank where the config asks: a second check, cut at
+        // its curve's peak, the first fit kept beside it; the ranks the same as without.
+        let (rt, checks) = trusting_with(share.separation, true);
+        assert_eq!(checks, 2 * CANDIDATE_SHARES.len());
+        let rt_share = rt.diagnostics.as_ref().unwrap().share.clone().unwrap();
+        let again = rt_share.trusted.clone().unwrap();
+        assert_eq!(again.curve.len(), CANDIDATE_SHARES.len());
+        assert_eq!(peak_share(&again.curve), Some(again.share));
+        assert_eq!(rt_share.cut_share(), again.share);
+        assert_eq!(rt_share.share, share.share);
+        assert!((again.share - 0.35).abs() <= 0.1, "{again:?}");
+        assert!((rt.theta_conf - (1.0 - again.share)).abs() < 1e-12);
+        for (a, b) in rt.episodes.iter().zip(&t.episodes) {
+            assert_eq!(a.fused, b.fused);
+        }
+        let wrong = rt
+            .episodes
+            .iter()
+            .zip(&expert)
+            .filter(|(e, x)| e.selected != **x)
+            .count();
+        assert!(wrong <= 4, "{wrong} wrong");
         assert_eq!(t.fused_classifier_weight(), Some(1.0));
         let view = classifier_view(&t.episodes);
         for a in &t.episodes {
