@@ -438,19 +438,27 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
          selects or leaves out alike: the selection's reproducibility with another seed",
     );
     if let Some(share) = &d.share {
-        let curve: Vec<String> = share
-            .curve
-            .iter()
-            .map(|p| format!("{:.0} %: {:.2}", 100.0 * p.share, p.consistency))
-            .collect();
+        let curve = |points: &[sift::filter::share::SharePoint]| {
+            points
+                .iter()
+                .map(|p| format!("{:.0} %: {:.2}", 100.0 * p.share, p.consistency))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let again = share.trusted.as_ref().map_or(String::new(), |t| {
+            format!(
+                ". Again on the rank that trusts the classifier ({}): the cut is at its peak",
+                curve(&t.curve)
+            )
+        });
         ui.label(sift::workspace::share_sentence(share))
             .on_hover_text(format!(
                 "For each candidate share, the top of the fused ranking labelled expert and the \
                  rest not, and classifiers cross-fitted by episode measured by their AUC against \
                  that split ({}). The split at the true share is the one learnt best where the \
                  classifier tells the classes apart; the fit of that curve gives the share and \
-                 the separation",
-                curve.join(", ")
+                 the separation{again}",
+                curve(&share.curve)
             ));
     }
     let mut notes = vec![format!(

@@ -73,8 +73,9 @@ pub enum RecipeArg {
     /// and at full scale (push): Sift's classifier loop, then the fused rank of the episodes'
     /// return and the last classifier's mean and min p (the first turn's classifier where the
     /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push
-    /// (0.1 where the share check's classifiers separate at 0.85 or more), cut at the expert
-    /// share its classifiers measure where they separate the classes, the top half otherwise.
+    /// (0.1 where the share check's classifiers separate at 0.85 or more, the share then
+    /// measured again on that rank), cut at the expert share its classifiers measure where
+    /// they separate the classes, the top half otherwise.
     /// Above both return baselines on every push set measured and on most lift sets, not all
     /// (docs/RESULTS.md).
     Robust,

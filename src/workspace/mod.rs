@@ -561,7 +561,14 @@ pub fn short_decimal(x: f64, places: usize) -> String {
 /// What the label-free default's cut stands on, one sentence for both front ends: the share
 /// the classifier's self-consistency measured, or the top half and why.
 pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
-    let mut sentence = if share.used {
+    let mut sentence = if share.used && share.trusted.is_some() {
+        format!(
+            "classifiers trained on splits of the fused rank fit the expert share {} \
+             (separation {})",
+            short_decimal(share.share, 2),
+            short_decimal(share.separation, 2),
+        )
+    } else if share.used {
         format!(
             "cut at the expert share {}, where classifiers trained on splits of the fused rank \
              agree best with their split (separation {}); labels from a review set it instead",
@@ -581,6 +588,13 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
         sentence.push_str(&format!(
             "; separated that well, the classifier weighs {} in the rank that is cut",
             short_decimal(w, 2)
+        ));
+    }
+    if let Some(t) = &share.trusted {
+        sentence.push_str(&format!(
+            "; measured again on that rank, the split learnt best is the top {}: the cut is \
+             there (labels from a review set it instead)",
+            short_decimal(t.share, 2)
         ));
     }
     sentence
@@ -609,6 +623,7 @@ mod short_decimal_tests {
             used: true,
             classifier_weight: None,
             curve: Vec::new(),
+            trusted: None,
         };
         let used = super::share_sentence(&share);
         assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
@@ -620,6 +635,23 @@ mod short_decimal_tests {
             trusted.ends_with("the classifier weighs 0.75 in the rank that is cut"),
             "{trusted}"
         );
+        share.trusted = Some(crate::filter::share::TrustedShare {
+            share: 0.3,
+            curve: Vec::new(),
+        });
+        let again = super::share_sentence(&share);
+        assert!(
+            again.starts_with(
+                "classifiers trained on splits of the fused rank fit the expert share 0.37"
+            ),
+            "{again}"
+        );
+        assert!(again.contains("weighs 0.75"), "{again}");
+        assert!(
+            again.contains("the split learnt best is the top 0.3: the cut is there"),
+            "{again}"
+        );
+        share.trusted = None;
         share.classifier_weight = None;
         share.used = false;
         share.separation = 0.62;

@@ -37,9 +37,15 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 /// better the more the classifier weighed, up to 0.9 (1.0 lost on the sample); the two that
 /// fitted 0.78-0.80 (the sample's other seeds) lost up to 0.10 from any weight above 0.6. The
 /// separation is measured on the run's own data: the threshold sits between the two groups.
+/// There the share is measured again on the trusted rank and cut at its curve's peak
+/// (`recheck_share`): the first fit, on the recipe's rank, leant 0.12-0.16 above the share on
+/// push-tune-lean, where a weak checkpoint nearly as good as the expert ranks below it
+/// (accuracy 0.857 mean to 0.957); on push-sim-mixed-dev and the sample the mean held
+/// (0.936 to 0.939, 0.942 unchanged). It costs a second check (7 more classifier pairs).
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
+    recheck_share: true,
 };
 
 /// A named set of filter settings.
@@ -56,7 +62,8 @@ pub enum Recipe {
     /// checkpoints apart: there the classifier weighs [`LIFT_CLASSIFIER_WEIGHT`] and the
     /// return the rest; the classifier carries push, where experts fail and weak checkpoints
     /// succeed: there the two weigh the same, and the classifier 0.9 where the share check's
-    /// classifiers separate well ([`PUSH_TRUSTED_CLASSIFIER`]). Each classifier's turn trains
+    /// classifiers separate well, the share then measured again on that rank
+    /// ([`PUSH_TRUSTED_CLASSIFIER`]). Each classifier's turn trains
     /// at most [`ROBUST_MAX_STEPS_PER_TURN`] steps.
     #[default]
     Robust,
