@@ -99,9 +99,9 @@ impl ShareEstimate {
 }
 
 /// The candidate share whose split was learnt best (ties keep the smaller share); `None`
-/// without points. On a rank that orders the classes well (the trusted rank, separation near
-/// 1) the curve peaks at the candidate nearest the share, and the points beyond it stay high
-/// where a weak policy nearly as good as the expert ranks just below it (the split that
+/// without points. On a rank that orders the classes well (the trusted rank, its separation
+/// near one) the curve peaks at a candidate beside the share, and the points beyond it stay
+/// high where a weak policy nearly as good as the expert ranks just below it (the split that
 /// includes that policy is learnable too): the peak, not a fit of the model's symmetric shape,
 /// is the one the data shows.
 pub fn peak_share(points: &[SharePoint]) -> Option<f64> {
