@@ -296,6 +296,12 @@ pub struct TrustedClassifier {
     /// it existed: no.
     #[serde(default)]
     pub recheck_share: bool,
+    /// Whether that check measures two more splits, half a candidate step (0.05) either side
+    /// of its peak, and cuts at the best of the three: the candidates lie 0.1 apart, and a
+    /// share between two of them is cut up to 0.05 off without. Files written before it
+    /// existed: no.
+    #[serde(default)]
+    pub refine_peak: bool,
 }
 
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed

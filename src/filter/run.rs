@@ -15,6 +15,7 @@ use super::fusion::{
 };
 use super::share::{
     CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share,
+    refined_shares,
 };
 use crate::dataset::Dataset;
 use crate::dataset::stats::episode_stats;
@@ -1043,16 +1044,18 @@ const SHARE_CHECK_FOLDS: usize = 2;
 /// turns on the 40-120-episode sets, and a bounded time at full scale.
 const SHARE_CHECK_MAX_STEPS: usize = 400;
 
-/// The share check ([`super::share`]): for each candidate share, the top of the fused ranking
+/// The share check ([`super::share`]): for each of `shares`, the top of the fused ranking
 /// labelled expert and the rest not, classifiers cross-fitted by episode over
 /// [`SHARE_CHECK_FOLDS`] folds (each episode scored by the one that did not train on it), and
 /// their ranking AUC against the candidate labels: the measured points (none where the data
-/// has too few episodes to split).
+/// has too few episodes to split). `salt` offsets the classifiers' seeds, so that a later call
+/// on other shares trains other classifiers than the first call's.
 fn share_points(
     ds: &Dataset,
     config: &FilterConfig,
     scores: &[EpisodeScore],
     sampling: &Sampling<'_>,
+    (shares, salt): (&[f64], usize),
     cancel: &AtomicBool,
     progress: &mut (dyn FnMut(Progress) + Send),
 ) -> Result<Vec<SharePoint>> {
@@ -1070,13 +1073,15 @@ fn share_points(
     if n < 2 * CANDIDATE_SHARES.len() {
         return Ok(Vec::new());
     }
+    // The same folds for every call on the same data: points of one rank measured in two
+    // calls are comparable.
     let fold = deal_folds(n, SHARE_CHECK_FOLDS, config.seed ^ 0x5A4E_C4EC);
-    let mut points = Vec::with_capacity(CANDIDATE_SHARES.len());
+    let mut points = Vec::with_capacity(shares.len());
     let mut quiet = |_: Progress| {};
-    for (c, &share) in CANDIDATE_SHARES.iter().enumerate() {
+    for (c, &share) in shares.iter().enumerate() {
         progress(Progress::ShareCheck {
             candidate: c,
-            candidates: CANDIDATE_SHARES.len(),
+            candidates: shares.len(),
         });
         // Sample positions 0..k (the best k) are the candidate experts.
         let k = ((share * n as f64).round() as usize).clamp(1, n - 1);
@@ -1103,7 +1108,7 @@ fn share_points(
             let seed = config
                 .seed
                 .wrapping_mul(1_000_003)
-                .wrapping_add(0x5A4E_0000 + (c * SHARE_CHECK_FOLDS + f) as u64);
+                .wrapping_add(0x5A4E_0000 + ((salt + c) * SHARE_CHECK_FOLDS + f) as u64);
             let (mut net, _) = train_classifier(
                 ds,
                 config,
@@ -1507,7 +1512,13 @@ fn run_on_pool(
             // No labels: the classifier's self-consistency says how many are expert, where it
             // separates the classes well enough to say it; otherwise the top half.
             let mut estimate = fit_share(&share_points(
-                ds, config, &scores, &sampling, cancel, progress,
+                ds,
+                config,
+                &scores,
+                &sampling,
+                (&CANDIDATE_SHARES, 0),
+                cancel,
+                progress,
             )?);
             if estimate.used {
                 theta = 1.0 - estimate.share;
@@ -1525,7 +1536,29 @@ fn run_on_pool(
                 // The first check labelled its splits by the recipe's rank; on the trusted
                 // rank the split at the share is learnt best, and the peak places it.
                 if trusted.recheck_share && estimate.used {
-                    let curve = share_points(ds, config, &scores, &sampling, cancel, progress)?;
+                    // The first check's classifier seeds: on the same rank it would measure
+                    // the same points.
+                    let shares = (&CANDIDATE_SHARES[..], 0);
+                    let mut curve =
+                        share_points(ds, config, &scores, &sampling, shares, cancel, progress)?;
+                    // Half a candidate step either side of the peak: the share lies within
+                    // half a step of one of the three.
+                    if trusted.refine_peak
+                        && let Some(peak) = peak_share(&curve)
+                    {
+                        let halves = refined_shares(peak);
+                        let salt = CANDIDATE_SHARES.len();
+                        curve.extend(share_points(
+                            ds,
+                            config,
+                            &scores,
+                            &sampling,
+                            (&halves, salt),
+                            cancel,
+                            progress,
+                        )?);
+                        curve.sort_by(|a, b| a.share.total_cmp(&b.share));
+                    }
                     if let Some(share) = peak_share(&curve) {
                         theta = 1.0 - share;
                         estimate.trusted = Some(TrustedShare { share, curve });
@@ -1643,6 +1676,7 @@ mod tests {
     use super::*;
     use crate::dataset::layout::ACTION_DIM;
     use crate::dataset::{Episode, Layout, LayoutKind, Origin, Task};
+    use crate::filter::share::REFINE_STEP;
     use crate::filter::{EpochSize, NegativeMix, SeedRule, TrustedClassifier};
 
     /// 40 episodes of 60 steps: experts (every third episode, and high return) act as a fixed
@@ -1958,12 +1992,13 @@ mod tests {
         assert_eq!(r.fused_classifier_weight(), Some(config.classifier_weight));
         // A classifier that separates that well is trusted where the config says so: the same
         // share, cut on the ranks of the classifier alone.
-        let trusting_with = |min_separation: f64, recheck_share: bool| {
+        let trusting_with = |min_separation: f64, (recheck_share, refine_peak): (bool, bool)| {
             let config = FilterConfig {
                 trusted_classifier: Some(TrustedClassifier {
                     min_separation,
                     classifier_weight: 1.0,
                     recheck_share,
+                    refine_peak,
                 }),
                 ..config.clone()
             };
@@ -1975,7 +2010,7 @@ mod tests {
             .result;
             (r, checks)
         };
-        let trusting = |min_separation: f64| trusting_with(min_separation, false).0;
+        let trusting = |min_separation: f64| trusting_with(min_separation, (false, false)).0;
         let t = trusting(share.separation);
         let t_share = t.diagnostics.as_ref().unwrap().share.clone().unwrap();
         assert_eq!((t_share.share, t.theta_conf), (share.share, r.theta_conf));
@@ -1983,7 +2018,7 @@ mod tests {
         assert_eq!(t_share.trusted, None);
         // Measured again on the trusted rank where the config asks: a second check, cut at
         // its curve's peak, the first fit kept beside it; the ranks the same as without.
-        let (rt, checks) = trusting_with(share.separation, true);
+        let (rt, checks) = trusting_with(share.separation, (true, false));
         assert_eq!(checks, 2 * CANDIDATE_SHARES.len());
         let rt_share = rt.diagnostics.as_ref().unwrap().share.clone().unwrap();
         let again = rt_share.trusted.clone().unwrap();
@@ -1997,6 +2032,34 @@ mod tests {
             assert_eq!(a.fused, b.fused);
         }
         let wrong = rt
+            .episodes
+            .iter()
+            .zip(&expert)
+            .filter(|(e, x)| e.selected != **x)
+            .count();
+        assert!(wrong <= 4, "{wrong} wrong");
+        // Refined where the config asks: two more splits half a candidate step either side
+        // of the second curve's peak, the cut at the best of the three; the second curve's
+        // own points as they were.
+        let (rr, checks) = trusting_with(share.separation, (true, true));
+        assert_eq!(checks, 2 * CANDIDATE_SHARES.len() + 2);
+        let refined = rr.diagnostics.unwrap().share.unwrap().trusted.unwrap();
+        let (grid, halves): (Vec<SharePoint>, Vec<SharePoint>) = refined
+            .curve
+            .iter()
+            .partition(|p| CANDIDATE_SHARES.contains(&p.share));
+        assert_eq!(grid, again.curve);
+        assert_eq!(halves.len(), 2, "{refined:?}");
+        assert!((halves[0].share - (again.share - REFINE_STEP)).abs() < 1e-12);
+        assert!((halves[1].share - (again.share + REFINE_STEP)).abs() < 1e-12);
+        assert!(refined.curve.is_sorted_by(|a, b| a.share < b.share));
+        assert_eq!(peak_share(&refined.curve), Some(refined.share));
+        assert!((refined.share - again.share).abs() < REFINE_STEP + 1e-12);
+        assert!((rr.theta_conf - (1.0 - refined.share)).abs() < 1e-12);
+        for (a, b) in rr.episodes.iter().zip(&rt.episodes) {
+            assert_eq!(a.fused, b.fused);
+        }
+        let wrong = rr
             .episodes
             .iter()
             .zip(&expert)
