@@ -296,10 +296,10 @@ pub struct TrustedClassifier {
     /// it existed: no.
     #[serde(default)]
     pub recheck_share: bool,
-    /// Whether that check measures two more splits, half a candidate step (0.05) either side
-    /// of its peak, and cuts at the best of the three: the candidates lie 0.1 apart, and a
-    /// share between two of them is cut up to 0.05 off without. Files written before it
-    /// existed: no.
+    /// Whether that check measures one more split, half a candidate step (0.05) below its
+    /// peak, and cuts there where that split is learnt better
+    /// ([`crate::filter::share::refined_share`]): the candidates lie 0.1 apart, and a share
+    /// between two of them is cut up to 0.05 off without. Files written before it existed: no.
     #[serde(default)]
     pub refine_peak: bool,
 }

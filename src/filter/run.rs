@@ -14,8 +14,7 @@ use super::fusion::{
     weighted_fused_quantiles,
 };
 use super::share::{
-    CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share,
-    refined_shares,
+    CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share, refined_share,
 };
 use crate::dataset::Dataset;
 use crate::dataset::stats::episode_stats;
@@ -1541,19 +1540,18 @@ fn run_on_pool(
                     let shares = (&CANDIDATE_SHARES[..], 0);
                     let mut curve =
                         share_points(ds, config, &scores, &sampling, shares, cancel, progress)?;
-                    // Half a candidate step either side of the peak: the share lies within
-                    // half a step of one of the three.
+                    // Half a candidate step below the peak: above it the points lean high.
                     if trusted.refine_peak
                         && let Some(peak) = peak_share(&curve)
                     {
-                        let halves = refined_shares(peak);
+                        let below = [refined_share(peak)];
                         let salt = CANDIDATE_SHARES.len();
                         curve.extend(share_points(
                             ds,
                             config,
                             &scores,
                             &sampling,
-                            (&halves, salt),
+                            (&below, salt),
                             cancel,
                             progress,
                         )?);
@@ -2038,23 +2036,22 @@ mod tests {
             .filter(|(e, x)| e.selected != **x)
             .count();
         assert!(wrong <= 4, "{wrong} wrong");
-        // Refined where the config asks: two more splits half a candidate step either side
-        // of the second curve's peak, the cut at the best of the three; the second curve's
-        // own points as they were.
+        // Refined where the config asks: one more split half a candidate step below the
+        // second curve's peak, the cut at the better of the two; the second curve's own points
+        // as they were.
         let (rr, checks) = trusting_with(share.separation, (true, true));
-        assert_eq!(checks, 2 * CANDIDATE_SHARES.len() + 2);
+        assert_eq!(checks, 2 * CANDIDATE_SHARES.len() + 1);
         let refined = rr.diagnostics.unwrap().share.unwrap().trusted.unwrap();
         let (grid, halves): (Vec<SharePoint>, Vec<SharePoint>) = refined
             .curve
             .iter()
             .partition(|p| CANDIDATE_SHARES.contains(&p.share));
         assert_eq!(grid, again.curve);
-        assert_eq!(halves.len(), 2, "{refined:?}");
+        assert_eq!(halves.len(), 1, "{refined:?}");
         assert!((halves[0].share - (again.share - REFINE_STEP)).abs() < 1e-12);
-        assert!((halves[1].share - (again.share + REFINE_STEP)).abs() < 1e-12);
         assert!(refined.curve.is_sorted_by(|a, b| a.share < b.share));
         assert_eq!(peak_share(&refined.curve), Some(refined.share));
-        assert!((refined.share - again.share).abs() < REFINE_STEP + 1e-12);
+        assert!(refined.share == again.share || refined.share == halves[0].share);
         assert!((rr.theta_conf - (1.0 - refined.share)).abs() < 1e-12);
         for (a, b) in rr.episodes.iter().zip(&rt.episodes) {
             assert_eq!(a.fused, b.fused);

@@ -27,11 +27,12 @@
 //! on push-tune-lean). Where the run trusts its classifier, the check runs again on the trusted
 //! rank, whose curve peaks sharply (AUC 0.94-0.98 at the peak), and [`peak_share`] cuts at
 //! the candidate learnt best ([`TrustedShare`]): at most a candidate step (0.1) from the
-//! share, where the fit could be further. Where the config refines it, two more splits half a
-//! step either side of that peak are measured and the cut goes at the best of the three: a
-//! share between two candidates is then cut within half a step of it. A fit of those points
-//! would not do: the points past the share stay high there too, and a local fit leant 0.03-0.05
-//! above shares that lie on a candidate.
+//! share, where the fit could be further. Where the config refines it, one more split half a
+//! step below that peak is measured, and the cut goes there where it is learnt better
+//! ([`refined_share`]): below only, because above the share the points stay high on the
+//! trusted rank too (a point half a step above the peak won on two tuning runs, away from the
+//! share), and a local fit of the points near the peak leant 0.03-0.05 above shares that lie
+//! on a candidate.
 //!
 //! Pure and deterministic; the classifiers are trained in [`super::run`].
 
@@ -40,8 +41,8 @@ use serde::{Deserialize, Serialize};
 /// The candidate shares the classifiers are trained on.
 pub const CANDIDATE_SHARES: [f64; 7] = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8];
 /// Half the step between the candidates: where the trusted check refines its peak
-/// ([`crate::filter::TrustedClassifier::refine_peak`]), the shares this far either side of it
-/// ([`refined_shares`]).
+/// ([`crate::filter::TrustedClassifier::refine_peak`]), the share this far below it
+/// ([`refined_share`]).
 pub const REFINE_STEP: f64 = 0.05;
 /// The fitted separation (the model's `A`, an AUC) below which the classifier is taken to
 /// tell the classes apart too little for its curve to place the share (docs/RESULTS.md): the
@@ -122,10 +123,13 @@ pub fn peak_share(points: &[SharePoint]) -> Option<f64> {
         .map(|p| p.share)
 }
 
-/// The two shares half a candidate step either side of `peak` that refine it: with the peak,
-/// one of the three lies within half a step of a share that the peak is a candidate beside.
-pub fn refined_shares(peak: f64) -> [f64; 2] {
-    [peak - REFINE_STEP, peak + REFINE_STEP]
+/// The share half a candidate step below `peak` that refines it. Below only: above the share
+/// the points stay high where a weak policy nearly as good as the expert ranks just below it,
+/// and a point half a step above the peak won there on the tuning sets, away from the share;
+/// below it the model holds, and a share half a step or more below the peak is cut within
+/// half a step of it.
+pub fn refined_share(peak: f64) -> f64 {
+    peak - REFINE_STEP
 }
 
 /// The model's shape `g(s, pi)` in [0, 1]: 1 at `s = pi`, falling linearly in the fraction of
@@ -295,20 +299,26 @@ mod tests {
         }
 
         #[test]
-        // Refined, the same curve's best point lies within half a candidate step of the share.
-        fn the_refined_peak_of_a_noiseless_curve_is_within_half_a_step_of_the_share(
+        // Refined, the same curve's best point is the peak or half a step below it, one
+        // candidate step from the share at most, and within half a step of a share that lies
+        // half a step or more below the peak.
+        fn the_refined_peak_of_a_noiseless_curve_moves_towards_a_share_below_it(
             pi in 0.2f64..0.8,
             a in 0.6f64..1.0,
         ) {
             let mut points = curve(pi, a, &[]);
             let peak = peak_share(&points).unwrap_or(f64::NAN);
-            points.extend(refined_shares(peak).map(|s| SharePoint {
-                share: s,
-                consistency: 0.5 + (a - 0.5) * shape(s, pi),
-            }));
+            let below = refined_share(peak);
+            points.push(SharePoint {
+                share: below,
+                consistency: 0.5 + (a - 0.5) * shape(below, pi),
+            });
             let refined = peak_share(&points).unwrap_or(f64::NAN);
-            prop_assert!((refined - pi).abs() <= REFINE_STEP + 1e-9, "{} {}", refined, pi);
-            prop_assert!((refined - peak).abs() <= REFINE_STEP + 1e-9, "{} {}", refined, peak);
+            prop_assert!(refined == peak || refined == below, "{} {}", refined, peak);
+            prop_assert!((refined - pi).abs() <= 0.1 + 1e-9, "{} {}", refined, pi);
+            if pi <= below {
+                prop_assert!((refined - pi).abs() <= REFINE_STEP + 1e-9, "{} {}", refined, pi);
+            }
         }
 
         #[test]

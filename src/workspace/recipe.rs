@@ -42,11 +42,12 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 /// push-tune-lean, where a weak checkpoint nearly as good as the expert ranks below it
 /// (accuracy 0.857 mean to 0.957); on push-sim-mixed-dev and the sample the mean held
 /// (0.936 to 0.939, 0.942 unchanged). It costs a second check (7 more classifier pairs).
-/// The peak is then refined (`refine_peak`): two more splits half a candidate step either
-/// side of it, the cut at the best of the three, so that a share between two candidates is cut
-/// within half a step of it; on the tuning runs that trusted (push-dev-40 seed 1,
-/// push-sim-mixed-dev seeds 0-2), whose shares lie on or next to a candidate, it moved no cut.
-/// It costs two classifier pairs more.
+/// The peak is then refined (`refine_peak`): one more split half a candidate step below it,
+/// the cut there where it is learnt better. Below only: on push-tune-mid (a share of 0.45,
+/// between two candidates) and push-sim-mixed-dev, a point half a step above the peak won
+/// twice, away from the share (the points above the share lean high); the point below moved
+/// the cut to the share on push-tune-mid and no cut on the sets whose shares lie on a
+/// candidate (docs/RESULTS.md). It costs one classifier pair more.
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
