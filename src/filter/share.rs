@@ -30,9 +30,9 @@
 //! share, where the fit could be further. Where the config refines it, one more split half a
 //! step below that peak is measured, and the cut goes there where it is learnt better
 //! ([`refined_share`]): below only, because above the share the points stay high on the
-//! trusted rank too (a point half a step above the peak won on two tuning runs, away from the
-//! share), and a local fit of the points near the peak leant 0.03-0.05 above shares that lie
-//! on a candidate.
+//! trusted rank too (a point half a step above the peak won on three of seven tuning runs,
+//! each time away from the share), and a local fit of the points near the peak leant 0.03-0.05
+//! above shares that lie on a candidate.
 //!
 //! Pure and deterministic; the classifiers are trained in [`super::run`].
 
@@ -125,7 +125,7 @@ pub fn peak_share(points: &[SharePoint]) -> Option<f64> {
 
 /// The share half a candidate step below `peak` that refines it. Below only: above the share
 /// the points stay high where a weak policy nearly as good as the expert ranks just below it,
-/// and a point half a step above the peak won there on the tuning sets, away from the share;
+/// and a point half a step above the peak won on three of seven tuning runs, away from the share;
 /// below it the model holds, and a share half a step or more below the peak is cut within
 /// half a step of it.
 pub fn refined_share(peak: f64) -> f64 {

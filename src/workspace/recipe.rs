@@ -44,10 +44,11 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 /// (0.936 to 0.939, 0.942 unchanged). It costs a second check (7 more classifier pairs).
 /// The peak is then refined (`refine_peak`): one more split half a candidate step below it,
 /// the cut there where it is learnt better. Below only: on push-tune-mid (a share of 0.45,
-/// between two candidates) and push-sim-mixed-dev, a point half a step above the peak won
-/// twice, away from the share (the points above the share lean high); the point below moved
-/// the cut to the share on push-tune-mid and no cut on the sets whose shares lie on a
-/// candidate (docs/RESULTS.md). It costs one classifier pair more.
+/// between two candidates) and push-sim-mixed-dev, a point half a step above the peak won on
+/// three of the six runs, each time away from the share (the points above the share lean
+/// high); the point below moved the cut to the share on two of push-tune-mid's three seeds
+/// (accuracy 0.912 to 0.921 mean, precision 0.863 to 0.898) and no cut on the sets whose shares
+/// lie on or next to a candidate (docs/RESULTS.md). It costs one classifier pair more.
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
