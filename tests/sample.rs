@@ -419,8 +419,20 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
     let used = share["used"].as_bool().unwrap();
     let theta = r["theta_conf"].as_f64().unwrap();
     if used {
-        assert!((theta - (1.0 - share["share"].as_f64().unwrap())).abs() < 1e-12);
-        assert!(stdout.contains("cut at the expert share"), "{stdout}");
+        // Where the push default trusts its classifier, the check runs again on the trusted
+        // rank and the cut is that check's (`diagnostics.share.trusted`); the first fit stays.
+        let trusted = share.get("trusted");
+        let cut = trusted.map_or(&share["share"], |t| &t["share"]);
+        assert!(
+            (theta - (1.0 - cut.as_f64().unwrap())).abs() < 1e-12,
+            "{share}"
+        );
+        let says = if trusted.is_some() {
+            "measured again on that rank, the split learnt best is the top"
+        } else {
+            "cut at the expert share"
+        };
+        assert!(stdout.contains(says), "{stdout}");
     } else {
         assert_eq!(theta, 0.5);
         assert!(
