@@ -2029,19 +2029,28 @@ mod tests {
         for (a, b) in rt.episodes.iter().zip(&t.episodes) {
             assert_eq!(a.fused, b.fused);
         }
-        let wrong = rt
-            .episodes
-            .iter()
-            .zip(&expert)
-            .filter(|(e, x)| e.selected != **x)
-            .count();
-        assert!(wrong <= 4, "{wrong} wrong");
+        // Cut at the trusted rank's peak, at most 4 of the 40 episodes on the wrong side.
+        let wrong = |r: &FilterResult| {
+            r.episodes
+                .iter()
+                .zip(&expert)
+                .filter(|(e, x)| e.selected != **x)
+                .count()
+        };
+        assert!(wrong(&rt) <= 4, "{} wrong", wrong(&rt));
         // Refined where the config asks: one more split half a candidate step below the
         // second curve's peak, the cut at the better of the two; the second curve's own points
         // as they were.
         let (rr, checks) = trusting_with(share.separation, (true, true));
         assert_eq!(checks, 2 * CANDIDATE_SHARES.len() + 1);
-        let refined = rr.diagnostics.unwrap().share.unwrap().trusted.unwrap();
+        let refined = rr
+            .diagnostics
+            .clone()
+            .unwrap()
+            .share
+            .unwrap()
+            .trusted
+            .unwrap();
         let (grid, halves): (Vec<SharePoint>, Vec<SharePoint>) = refined
             .curve
             .iter()
@@ -2056,13 +2065,7 @@ mod tests {
         for (a, b) in rr.episodes.iter().zip(&rt.episodes) {
             assert_eq!(a.fused, b.fused);
         }
-        let wrong = rr
-            .episodes
-            .iter()
-            .zip(&expert)
-            .filter(|(e, x)| e.selected != **x)
-            .count();
-        assert!(wrong <= 4, "{wrong} wrong");
+        assert!(wrong(&rr) <= 4, "{} wrong", wrong(&rr));
         assert_eq!(t.fused_classifier_weight(), Some(1.0));
         let view = classifier_view(&t.episodes);
         for a in &t.episodes {
