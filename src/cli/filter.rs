@@ -74,9 +74,8 @@ pub enum RecipeArg {
     /// return and the last classifier's mean and min p (the first turn's classifier where the
     /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push
     /// (0.1 where the share check's classifiers separate at 0.85 or more, the share then
-    /// measured again on that rank, its peak refined half a step below), cut at the
-    /// expert share its classifiers measure where
-    /// they separate the classes, the top half otherwise.
+    /// measured again on that rank, its peak refined half a step below), cut at the expert
+    /// share its classifiers measure where they separate the classes, the top half otherwise.
     /// Above both return baselines on every push set measured and on most lift sets, not all
     /// (docs/RESULTS.md).
     Robust,

@@ -1519,9 +1519,6 @@ fn run_on_pool(
                 cancel,
                 progress,
             )?);
-            if estimate.used {
-                theta = 1.0 - estimate.share;
-            }
             // Classifiers that learn the fused rank's own split that well are per-step
             // evidence worth more than the recipe's weight gives it; the share stays the
             // one measured, the ranks it cuts are re-made.
@@ -1558,10 +1555,13 @@ fn run_on_pool(
                         curve.sort_by(|a, b| a.share.total_cmp(&b.share));
                     }
                     if let Some(share) = peak_share(&curve) {
-                        theta = 1.0 - share;
                         estimate.trusted = Some(TrustedShare { share, curve });
                     }
                 }
+            }
+            // One cut, from what the estimate records: the trusted rank's peak, else the fit.
+            if estimate.used {
+                theta = 1.0 - estimate.cut_share();
             }
             share_estimate = Some(estimate);
         }
