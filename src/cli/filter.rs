@@ -118,7 +118,7 @@ pub struct FilterArgs {
     /// return's is 1 minus it (default: 0.5 on push, raised to 0.9 where the share check's
     /// classifiers separate at 0.85 or more; 0.25 on lift, where the return separates better
     /// than the per-step classifier). A weight given here holds throughout. Review labels keep
-    /// it and set the threshold.
+    /// it (on push the share check still says whether 0.9 applies) and set the threshold.
     #[arg(long)]
     classifier_weight: Option<f64>,
     /// Cut the fused rank at the top half instead of measuring the expert share (the

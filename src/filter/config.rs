@@ -302,6 +302,12 @@ pub struct TrustedClassifier {
     /// between two of them is cut up to 0.05 off without. Files written before it existed: no.
     #[serde(default)]
     pub refine_peak: bool,
+    /// Whether a run with review labels measures the separation too (the first check alone)
+    /// and makes its labelled rank at `classifier_weight` where it is trusted; the labels set
+    /// the cut as before. Without, a run's first labels would hand a trusted rank back to the
+    /// recipe's weight. Files written before it existed: no.
+    #[serde(default)]
+    pub with_review: bool,
 }
 
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed

@@ -1489,12 +1489,29 @@ fn run_on_pool(
             let view = held_out_view(
                 ds, config, &sampling, &positives, &scores, review, cancel, progress,
             )?;
+            // Whether the classifier is trusted is the data's to say, labels or not: where the
+            // config asks, the same check as without them decides the weight (the labels set
+            // only the cut), so a first label does not hand the rank back to the recipe's.
+            let recipe_weight = match config.trusted_classifier {
+                Some(trusted) if trusted.with_review && config.estimate_share => {
+                    let shares = (&CANDIDATE_SHARES[..], 0);
+                    let estimate = fit_share(&share_points(
+                        ds, config, &scores, &sampling, shares, cancel, progress,
+                    )?);
+                    if estimate.separation >= trusted.min_separation {
+                        trusted.classifier_weight
+                    } else {
+                        config.classifier_weight
+                    }
+                }
+                _ => config.classifier_weight,
+            };
             let c = calibrate(
                 &returns,
                 &view,
                 &reviewed,
                 ReviewThreshold::Posterior,
-                config.classifier_weight,
+                recipe_weight,
             );
             weight = c.classifier_weight;
             theta = c.theta;
@@ -1997,6 +2014,7 @@ mod tests {
                     classifier_weight: 1.0,
                     recheck_share,
                     refine_peak,
+                    with_review: false,
                 }),
                 ..config.clone()
             };
@@ -2093,6 +2111,39 @@ mod tests {
         .unwrap()
         .result;
         assert!(reviewed.diagnostics.unwrap().share.is_none());
+        // Where the config asks, the labels still set the cut but the same check says whether
+        // the classifier is trusted: the labelled rank is made at the weight it says.
+        let review_trusting = |min_separation: f64| {
+            let config = FilterConfig {
+                trusted_classifier: Some(TrustedClassifier {
+                    min_separation,
+                    classifier_weight: 1.0,
+                    recheck_share: true,
+                    refine_peak: true,
+                    with_review: true,
+                }),
+                ..config.clone()
+            };
+            let mut checks = 0;
+            let r = run_reviewed(
+                &ds,
+                &config,
+                &review(&[(0, true), (39, false)]),
+                &AtomicBool::new(false),
+                &mut |p| checks += usize::from(matches!(p, Progress::ShareCheck { .. })),
+            )
+            .unwrap()
+            .result;
+            (r, checks)
+        };
+        // A separation is at least 0.5 (chance) and at most 1.
+        for (min_separation, weight) in [(0.5, 1.0), (1.0 + 1e-9, config.classifier_weight)] {
+            let (r, checks) = review_trusting(min_separation);
+            assert_eq!(checks, CANDIDATE_SHARES.len());
+            assert!(r.diagnostics.as_ref().unwrap().share.is_none());
+            assert_eq!(r.fused_classifier_weight(), Some(weight));
+            assert!(r.episodes[0].selected && !r.episodes[39].selected);
+        }
         // Without the setting (`--no-estimate-share`): no check, the top half.
         let plain = run(&ds, &fusion_config(), &AtomicBool::new(false), &mut |_| {})
             .unwrap()

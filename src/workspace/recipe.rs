@@ -49,11 +49,16 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 /// high); the point below moved the cut to the share on two of push-tune-mid's three seeds
 /// (accuracy 0.912 to 0.921 mean, precision 0.863 to 0.898) and no cut on the sets whose shares
 /// lie on or next to a candidate (docs/RESULTS.md). It costs one classifier pair more.
+/// With review labels the first check still runs (`with_review`) and the labelled rank is made
+/// at 0.9 where it trusts, the labels setting the cut: at the recipe's 0.5 a trusted run's
+/// first five labels cost it accuracy (the sample's seed 1: 0.975 without labels, 0.875 with
+/// five; 0.925 at 0.9; docs/RESULTS.md).
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
     recheck_share: true,
     refine_peak: true,
+    with_review: true,
 };
 
 /// A named set of filter settings.
