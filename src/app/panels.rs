@@ -551,8 +551,8 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                         "The classifier's weight in the fused rank; the return's is 1 minus it. \
                          The default leans on the return on lift ({}) and weighs both the \
                          same on push ({}), where it raises the classifier to {} when the \
-                         share check's classifiers separate at {} or more. A weight set here \
-                         holds throughout",
+                         share check's classifiers separate at {} or more and its loop grew \
+                         beyond its seed. A weight set here holds throughout",
                         short_decimal(sift::workspace::LIFT_CLASSIFIER_WEIGHT, 2),
                         short_decimal(sift::filter::fusion::EQUAL_WEIGHT, 2),
                         short_decimal(trusted.classifier_weight, 2),

@@ -308,6 +308,23 @@ pub struct TrustedClassifier {
     /// recipe's weight. Files written before it existed: no.
     #[serde(default)]
     pub with_review: bool,
+    /// Whether a run whose classifier loop stayed at its seed ([`crate::filter::Diagnostics::stalled`])
+    /// keeps the recipe's weight whatever the separation. The check's classifiers learn the
+    /// fused rank's splits; the rank re-made at `classifier_weight` weighs the loop's own
+    /// classifier, which there learnt the seed alone (push-hold-2, reported on: a stalled run
+    /// trusted at 0.87, cut at 0.40 where the share is 0.60). Files written before it existed:
+    /// no.
+    #[serde(default)]
+    pub unless_stalled: bool,
+}
+
+impl TrustedClassifier {
+    /// Whether a run trusts its classifier: the share check's classifiers separate the fused
+    /// rank's split at `separation` (at least `min_separation`), and, where the config asks,
+    /// the loop grew beyond its seed.
+    pub fn trusts(&self, separation: f64, stalled: bool) -> bool {
+        separation >= self.min_separation && !(self.unless_stalled && stalled)
+    }
 }
 
 /// The filter's settings. Defaults: the winners' negatives and network, the paper's seed
@@ -460,6 +477,28 @@ fn default_low_confidence_fraction() -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_trusted_classifier_needs_the_separation_and_where_asked_a_loop_that_grew() {
+        let trusted = |unless_stalled| TrustedClassifier {
+            min_separation: 0.85,
+            classifier_weight: 0.9,
+            recheck_share: true,
+            refine_peak: true,
+            with_review: true,
+            unless_stalled,
+        };
+        assert!(trusted(true).trusts(0.85, false));
+        assert!(!trusted(true).trusts(0.849, false));
+        assert!(!trusted(true).trusts(0.99, true));
+        assert!(trusted(false).trusts(0.99, true));
+        // Older configs read without the field: the rule off.
+        let old: TrustedClassifier = serde_json::from_str(
+            r#"{"min_separation":0.85,"classifier_weight":0.9,"recheck_share":true}"#,
+        )
+        .unwrap();
+        assert!(!old.unless_stalled && !old.with_review && !old.refine_peak);
+    }
 
     #[test]
     fn the_winners_epoch_is_half_of_every_positive_once() {

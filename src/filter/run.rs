@@ -1493,12 +1493,18 @@ fn run_on_pool(
             // config asks, the same check as without them decides the weight (the labels set
             // only the cut), so a first label does not hand the rank back to the recipe's.
             let recipe_weight = match config.trusted_classifier {
-                Some(trusted) if trusted.with_review && config.estimate_share => {
+                // A loop that stayed at its seed is not trusted whatever its separation: the
+                // check is not needed to say so.
+                Some(trusted)
+                    if trusted.with_review
+                        && config.estimate_share
+                        && !(trusted.unless_stalled && stalled) =>
+                {
                     let shares = (&CANDIDATE_SHARES[..], 0);
                     let estimate = fit_share(&share_points(
                         ds, config, &scores, &sampling, shares, cancel, progress,
                     )?);
-                    if estimate.separation >= trusted.min_separation {
+                    if trusted.trusts(estimate.separation, stalled) {
                         trusted.classifier_weight
                     } else {
                         config.classifier_weight
@@ -1541,6 +1547,13 @@ fn run_on_pool(
             // one measured, the ranks it cuts are re-made.
             if let Some(trusted) = config.trusted_classifier
                 && estimate.separation >= trusted.min_separation
+                && !trusted.trusts(estimate.separation, stalled)
+            {
+                // Separated well enough, but the loop's classifier learnt its seed alone.
+                estimate.trust_withheld = true;
+            }
+            if let Some(trusted) = config.trusted_classifier
+                && trusted.trusts(estimate.separation, stalled)
                 && trusted.classifier_weight != weight
             {
                 weight = trusted.classifier_weight;
@@ -2015,6 +2028,7 @@ mod tests {
                     recheck_share,
                     refine_peak,
                     with_review: false,
+                    unless_stalled: false,
                 }),
                 ..config.clone()
             };
@@ -2121,6 +2135,7 @@ mod tests {
                     recheck_share: true,
                     refine_peak: true,
                     with_review: true,
+                    unless_stalled: false,
                 }),
                 ..config.clone()
             };
@@ -2150,6 +2165,64 @@ mod tests {
             .result;
         assert!(plain.diagnostics.unwrap().share.is_none());
         assert_eq!(plain.theta_conf, 0.5);
+    }
+
+    #[test]
+    fn a_loop_that_stayed_at_its_seed_keeps_the_recipes_weight() {
+        let (ds, _) = by_construction();
+        // A seed of 60 % of the 40 episodes: the loop cannot select twice that, so it stalls.
+        let config = FilterConfig {
+            seed_rule: SeedRule::TopFraction { fraction: 0.6 },
+            estimate_share: true,
+            ..fusion_config()
+        };
+        let trusting = |min_separation: f64, unless_stalled: bool| FilterConfig {
+            trusted_classifier: Some(TrustedClassifier {
+                min_separation,
+                classifier_weight: 1.0,
+                recheck_share: true,
+                refine_peak: true,
+                with_review: true,
+                unless_stalled,
+            }),
+            ..config.clone()
+        };
+        let cancel = AtomicBool::new(false);
+        let checked = |config: &FilterConfig, labels: &[(usize, bool)]| {
+            let mut checks = 0;
+            let r = run_reviewed(&ds, config, &review(labels), &cancel, &mut |p| {
+                checks += usize::from(matches!(p, Progress::ShareCheck { .. }));
+            })
+            .unwrap()
+            .result;
+            (r, checks)
+        };
+        // Every separation (at least 0.5) passes 0.5: without the rule the stalled run trusts.
+        let (trusted, _) = checked(&trusting(0.5, false), &[]);
+        assert!(trusted.diagnostics.as_ref().unwrap().stalled);
+        assert_eq!(trusted.fused_classifier_weight(), Some(1.0));
+        // With it the run is the untrusted one (no separation passes 1 + 1e-9), saying why.
+        let (withheld, checks) = checked(&trusting(0.5, true), &[]);
+        let (untrusted, _) = checked(&trusting(1.0 + 1e-9, true), &[]);
+        assert_eq!(checks, CANDIDATE_SHARES.len());
+        assert_eq!(withheld.episodes, untrusted.episodes);
+        assert_eq!(withheld.theta_conf, untrusted.theta_conf);
+        assert_eq!(
+            withheld.fused_classifier_weight(),
+            Some(config.classifier_weight)
+        );
+        let share = withheld.diagnostics.unwrap().share.unwrap();
+        assert!(share.trust_withheld && share.trusted.is_none(), "{share:?}");
+        assert!(!untrusted.diagnostics.unwrap().share.unwrap().trust_withheld);
+        // With labels the check that would only set the weight is not run.
+        let labels = [(0, true), (39, false)];
+        let (reviewed, checks) = checked(&trusting(0.5, true), &labels);
+        assert_eq!(checks, 0);
+        assert_eq!(
+            reviewed.fused_classifier_weight(),
+            Some(config.classifier_weight)
+        );
+        assert!(reviewed.episodes[0].selected && !reviewed.episodes[39].selected);
     }
 
     fn review(labels: &[(usize, bool)]) -> ReviewLabels {

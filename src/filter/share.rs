@@ -82,6 +82,12 @@ pub struct ShareEstimate {
     /// absent otherwise (and in files written before it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub classifier_weight: Option<f64>,
+    /// Whether the separation reached the trusted classifier's threshold but the run kept the
+    /// recipe's weight: its classifier loop stayed at its seed
+    /// ([`crate::filter::TrustedClassifier::unless_stalled`]). Files written before it
+    /// existed: no.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub trust_withheld: bool,
     /// The measured points the fit is of.
     pub curve: Vec<SharePoint>,
     /// The check measured again on the trusted rank, where the config asks for it
@@ -189,6 +195,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         separation,
         used,
         classifier_weight: None,
+        trust_withheld: false,
         curve: points.to_vec(),
         trusted: None,
     }

@@ -590,6 +590,12 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(w, 2)
         ));
     }
+    if share.trust_withheld {
+        sentence.push_str(
+            "; separated that well, but the classifier loop stayed at its seed: the classifier \
+             keeps the recipe's weight",
+        );
+    }
     if let Some(t) = &share.trusted {
         sentence.push_str(&format!(
             "; measured again on that rank, the split learnt best is the top {}: the cut is \
@@ -622,6 +628,7 @@ mod short_decimal_tests {
             separation: 0.88,
             used: true,
             classifier_weight: None,
+            trust_withheld: false,
             curve: Vec::new(),
             trusted: None,
         };
@@ -629,6 +636,13 @@ mod short_decimal_tests {
         assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
         assert!(used.contains("separation 0.88"), "{used}");
         assert!(!used.contains("weighs"), "{used}");
+        share.trust_withheld = true;
+        let withheld = super::share_sentence(&share);
+        assert!(
+            withheld.ends_with("stayed at its seed: the classifier keeps the recipe's weight"),
+            "{withheld}"
+        );
+        share.trust_withheld = false;
         share.classifier_weight = Some(0.75);
         let trusted = super::share_sentence(&share);
         assert!(

@@ -52,13 +52,18 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 /// With review labels the first check still runs (`with_review`) and the labelled rank is made
 /// at 0.9 where it trusts, the labels setting the cut: at the recipe's 0.5 a trusted run's
 /// first five labels cost it accuracy (the sample's seed 1: 0.975 without labels, 0.875 with
-/// five; 0.925 at 0.9; docs/RESULTS.md).
+/// five; 0.925 at 0.9; docs/RESULTS.md). A run whose classifier loop stayed at its seed is
+/// not trusted (`unless_stalled`): the rank re-made at 0.9 weighs the loop's classifier, which
+/// there learnt the seed alone (push-hold-2's seed 1, reported on: trusted at a separation of
+/// 0.87, cut at 0.40 where the share is 0.60, 21 experts out); the runs on the tuning sets
+/// that trusted grew beyond their seeds, and keep their results.
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
     recheck_share: true,
     refine_peak: true,
     with_review: true,
+    unless_stalled: true,
 };
 
 /// A named set of filter settings.
