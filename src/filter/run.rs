@@ -2022,14 +2022,11 @@ mod tests {
         // share, cut on the ranks of the classifier alone.
         let trusting_with = |min_separation: f64, (recheck_share, refine_peak): (bool, bool)| {
             let config = FilterConfig {
-                trusted_classifier: Some(TrustedClassifier {
+                trusted_classifier: trusted(
                     min_separation,
-                    classifier_weight: 1.0,
-                    recheck_share,
-                    refine_peak,
-                    with_review: false,
-                    unless_stalled: false,
-                }),
+                    (recheck_share, refine_peak),
+                    (false, false),
+                ),
                 ..config.clone()
             };
             let mut checks = 0;
@@ -2129,14 +2126,7 @@ mod tests {
         // the classifier is trusted: the labelled rank is made at the weight it says.
         let review_trusting = |min_separation: f64| {
             let config = FilterConfig {
-                trusted_classifier: Some(TrustedClassifier {
-                    min_separation,
-                    classifier_weight: 1.0,
-                    recheck_share: true,
-                    refine_peak: true,
-                    with_review: true,
-                    unless_stalled: false,
-                }),
+                trusted_classifier: trusted(min_separation, (true, true), (true, false)),
                 ..config.clone()
             };
             let mut checks = 0;
@@ -2177,14 +2167,7 @@ mod tests {
             ..fusion_config()
         };
         let trusting = |min_separation: f64, unless_stalled: bool| FilterConfig {
-            trusted_classifier: Some(TrustedClassifier {
-                min_separation,
-                classifier_weight: 1.0,
-                recheck_share: true,
-                refine_peak: true,
-                with_review: true,
-                unless_stalled,
-            }),
+            trusted_classifier: trusted(min_separation, (true, true), (true, unless_stalled)),
             ..config.clone()
         };
         let cancel = AtomicBool::new(false);
@@ -2223,6 +2206,23 @@ mod tests {
             Some(config.classifier_weight)
         );
         assert!(reviewed.episodes[0].selected && !reviewed.episodes[39].selected);
+    }
+
+    /// Trust at `classifier_weight` 1.0 from `min_separation`, the trusted check and its
+    /// refinement as `(recheck_share, refine_peak)`, `with_review` and `unless_stalled` as given.
+    fn trusted(
+        min_separation: f64,
+        (recheck_share, refine_peak): (bool, bool),
+        (with_review, unless_stalled): (bool, bool),
+    ) -> Option<TrustedClassifier> {
+        Some(TrustedClassifier {
+            min_separation,
+            classifier_weight: 1.0,
+            recheck_share,
+            refine_peak,
+            with_review,
+            unless_stalled,
+        })
     }
 
     fn review(labels: &[(usize, bool)]) -> ReviewLabels {
