@@ -74,8 +74,8 @@ pub enum RecipeArg {
     /// return and the last classifier's mean and min p (the first turn's classifier where the
     /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push
     /// (0.1 where the share check's classifiers separate at 0.85 or more and the loop grew
-    /// beyond its seed, the share then
-    /// measured again on that rank, its peak refined half a step below), cut at the expert
+    /// beyond its seed, the share then measured again on that rank, its peak refined half a
+    /// step below), cut at the expert
     /// share its classifiers measure where they separate the classes, the top half otherwise.
     /// Above both return baselines on every push set measured and on most lift sets, not all
     /// (docs/RESULTS.md).
@@ -117,8 +117,8 @@ pub struct FilterArgs {
     recipe: RecipeArg,
     /// The classifier's weight in the fused rank the default selects by, in [0, 1]; the
     /// return's is 1 minus it (default: 0.5 on push, raised to 0.9 where the share check's
-    /// classifiers separate at 0.85 or more and the loop grew beyond its seed; 0.25 on lift, where the return separates better
-    /// than the per-step classifier). A weight given here holds throughout. Review labels keep
+    /// classifiers separate at 0.85 or more and the loop grew beyond its seed; 0.25 on lift,
+    /// where the return separates better than the per-step classifier). A weight given here holds throughout. Review labels keep
     /// it (on push the share check still says whether 0.9 applies) and set the threshold.
     #[arg(long)]
     classifier_weight: Option<f64>,

@@ -308,8 +308,9 @@ pub struct TrustedClassifier {
     /// recipe's weight. Files written before it existed: no.
     #[serde(default)]
     pub with_review: bool,
-    /// Whether a run whose classifier loop stayed at its seed ([`crate::filter::Diagnostics::stalled`])
-    /// keeps the recipe's weight whatever the separation. The check's classifiers learn the
+    /// Whether a run whose classifier loop stayed at its seed
+    /// ([`crate::filter::Diagnostics::stalled`]) keeps the recipe's weight whatever the
+    /// separation. The check's classifiers learn the
     /// fused rank's splits; the rank re-made at `classifier_weight` weighs the loop's own
     /// classifier, which there learnt the seed alone (push-hold-2, reported on: a stalled run
     /// trusted at 0.87, cut at 0.40 where the share is 0.60). Files written before it existed:
@@ -319,11 +320,17 @@ pub struct TrustedClassifier {
 }
 
 impl TrustedClassifier {
+    /// Whether a run whose loop did (`stalled`) or did not stay at its seed may trust its
+    /// classifier at all, whatever the separation: always, unless the config asks otherwise.
+    pub fn may_trust(&self, stalled: bool) -> bool {
+        !(self.unless_stalled && stalled)
+    }
+
     /// Whether a run trusts its classifier: the share check's classifiers separate the fused
-    /// rank's split at `separation` (at least `min_separation`), and, where the config asks,
-    /// the loop grew beyond its seed.
+    /// rank's split at `separation` (at least `min_separation`), and it may
+    /// ([`Self::may_trust`]).
     pub fn trusts(&self, separation: f64, stalled: bool) -> bool {
-        separation >= self.min_separation && !(self.unless_stalled && stalled)
+        separation >= self.min_separation && self.may_trust(stalled)
     }
 }
 
@@ -492,6 +499,7 @@ mod tests {
         assert!(!trusted(true).trusts(0.849, false));
         assert!(!trusted(true).trusts(0.99, true));
         assert!(trusted(false).trusts(0.99, true));
+        assert!(!trusted(true).may_trust(true) && trusted(true).may_trust(false));
         // Older configs read without the field: the rule off.
         let old: TrustedClassifier = serde_json::from_str(
             r#"{"min_separation":0.85,"classifier_weight":0.9,"recheck_share":true}"#,

@@ -1498,7 +1498,7 @@ fn run_on_pool(
                 Some(trusted)
                     if trusted.with_review
                         && config.estimate_share
-                        && !(trusted.unless_stalled && stalled) =>
+                        && trusted.may_trust(stalled) =>
                 {
                     let shares = (&CANDIDATE_SHARES[..], 0);
                     let estimate = fit_share(&share_points(
@@ -1545,15 +1545,13 @@ fn run_on_pool(
             // Classifiers that learn the fused rank's own split that well are per-step
             // evidence worth more than the recipe's weight gives it; the share stays the
             // one measured, the ranks it cuts are re-made.
-            if let Some(trusted) = config.trusted_classifier
-                && estimate.separation >= trusted.min_separation
-                && !trusted.trusts(estimate.separation, stalled)
-            {
-                // Separated well enough, but the loop's classifier learnt its seed alone.
-                estimate.trust_withheld = true;
-            }
-            if let Some(trusted) = config.trusted_classifier
-                && trusted.trusts(estimate.separation, stalled)
+            let separated = config
+                .trusted_classifier
+                .filter(|t| estimate.separation >= t.min_separation);
+            // Separated well enough, but the loop's classifier learnt its seed alone.
+            estimate.trust_withheld = separated.is_some_and(|t| !t.may_trust(stalled));
+            if let Some(trusted) = separated
+                && trusted.may_trust(stalled)
                 && trusted.classifier_weight != weight
             {
                 weight = trusted.classifier_weight;
