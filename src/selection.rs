@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::filter::SelectionEntry;
 use crate::filter::Statistic;
+use crate::filter::fusion::ThresholdPrior;
 
 /// Manual overrides: episode index -> forced selection (true = include, false = exclude).
 pub type Overrides = BTreeMap<usize, bool>;
@@ -82,27 +83,33 @@ pub fn review_queue(
 }
 
 /// Where the review queue centres: on a fused rank with labels, the threshold they imply
-/// ([`labels_threshold`]), where the filter puts its cut once it retrains; each answer moves
-/// it, so the next question splits what the last ones left open instead of asking at one cut
-/// again. Otherwise (no labels yet, or another statistic, whose scores are not quantiles)
-/// `theta`. `reviewed` holds labels only (no skips).
+/// ([`labels_threshold`], from `prior`: [`crate::filter::FilterResult::labels_prior`]), where
+/// the filter puts its cut once it retrains; each answer moves it, so the next question splits
+/// what the last ones left open instead of asking at one cut again. Otherwise (no labels yet,
+/// or another statistic, whose scores are not quantiles) `theta`. `reviewed` holds labels only
+/// (no skips).
 pub fn review_centre(
     confidence: &[f64],
     statistic: Statistic,
     reviewed: &Overrides,
     theta: f64,
+    prior: Option<ThresholdPrior>,
 ) -> f64 {
     match statistic {
-        Statistic::Fused => labels_threshold(confidence, reviewed).unwrap_or(theta),
+        Statistic::Fused => labels_threshold(confidence, reviewed, prior).unwrap_or(theta),
         _ => theta,
     }
 }
 
 /// The threshold that the reviewed episodes' labels imply on these scores (fused quantiles):
-/// the posterior mean of [`crate::filter::fusion::posterior_threshold`] over the reviewed
-/// episodes with a finite score; `None` when there are none. The filter sets its threshold
-/// the same way once it retrains; between retrains this is where the labels put it.
-pub fn labels_threshold(confidence: &[f64], reviewed: &Overrides) -> Option<f64> {
+/// the posterior mean of [`crate::filter::fusion::posterior_threshold`] from `prior` over the
+/// reviewed episodes with a finite score; `None` when there are none. The filter sets its
+/// threshold the same way once it retrains; between retrains this is where the labels put it.
+pub fn labels_threshold(
+    confidence: &[f64],
+    reviewed: &Overrides,
+    prior: Option<ThresholdPrior>,
+) -> Option<f64> {
     let ranks: Vec<(f64, bool)> = reviewed
         .iter()
         .filter_map(|(&e, &expert)| {
@@ -110,7 +117,7 @@ pub fn labels_threshold(confidence: &[f64], reviewed: &Overrides) -> Option<f64>
             c.is_finite().then_some((c, expert))
         })
         .collect();
-    (!ranks.is_empty()).then(|| crate::filter::fusion::posterior_threshold(&ranks).0)
+    (!ranks.is_empty()).then(|| crate::filter::fusion::posterior_threshold(&ranks, prior).0)
 }
 
 /// An episode-level confusion matrix of a selection against ground-truth expert labels.
@@ -587,26 +594,32 @@ mod tests {
     fn the_labels_threshold_lies_between_the_reviewed_classes() {
         let score = [0.1, 0.3, 0.45, 0.62, 0.8, f64::NAN];
         let mut reviewed = Overrides::new();
-        assert_eq!(labels_threshold(&score, &reviewed), None);
+        assert_eq!(labels_threshold(&score, &reviewed, None), None);
         // An unscored reviewed episode says nothing about the threshold.
         reviewed.insert(5, true);
-        assert_eq!(labels_threshold(&score, &reviewed), None);
+        assert_eq!(labels_threshold(&score, &reviewed, None), None);
         reviewed.insert(2, false);
         reviewed.insert(3, true);
-        let theta = labels_threshold(&score, &reviewed).unwrap();
+        let theta = labels_threshold(&score, &reviewed, None).unwrap();
         assert!(theta > 0.45 && theta < 0.62, "{theta}");
         // A non-expert high up pulls it up.
         reviewed.insert(4, false);
-        let higher = labels_threshold(&score, &reviewed).unwrap();
+        let higher = labels_threshold(&score, &reviewed, None).unwrap();
         assert!(higher > theta, "{higher} vs {theta}");
         // The queue centres there on a fused rank only, and on theta_conf before any label.
         assert_eq!(
-            review_centre(&score, Statistic::Fused, &reviewed, 0.5),
+            review_centre(&score, Statistic::Fused, &reviewed, 0.5, None),
             higher
         );
-        assert_eq!(review_centre(&score, Statistic::Min, &reviewed, 0.01), 0.01);
+        assert_eq!(
+            review_centre(&score, Statistic::Min, &reviewed, 0.01, None),
+            0.01
+        );
         let none = Overrides::new();
-        assert_eq!(review_centre(&score, Statistic::Fused, &none, 0.5), 0.5);
+        assert_eq!(
+            review_centre(&score, Statistic::Fused, &none, 0.5, None),
+            0.5
+        );
     }
 
     #[test]

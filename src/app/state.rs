@@ -501,8 +501,14 @@ impl AppState {
                     .uncertainty
                     .as_deref()
                     .filter(|_| data.filter.as_ref().map(|f| f.statistic) == Some(data.statistic));
-                let centre =
-                    sift::selection::review_centre(c, data.statistic, &data.reviewed, self.theta);
+                let prior = data.filter.as_ref().and_then(|f| f.labels_prior());
+                let centre = sift::selection::review_centre(
+                    c,
+                    data.statistic,
+                    &data.reviewed,
+                    self.theta,
+                    prior,
+                );
                 self.review.centre = Some(centre);
                 sift::selection::review_queue(c, uncertainty, centre, &asked)
             }

@@ -753,7 +753,8 @@ fn the_default_recipe_shows_its_fused_rank_uncertainty_and_diagnostics() {
     let data = state.data.as_ref().unwrap();
     let c = data.confidence.as_ref().unwrap();
     let u = data.uncertainty.as_ref().unwrap();
-    let centre = sift::selection::labels_threshold(c, &data.reviewed).unwrap();
+    let prior = data.filter.as_ref().and_then(|f| f.labels_prior());
+    let centre = sift::selection::labels_threshold(c, &data.reviewed, prior).unwrap();
     assert!(
         centre > state.theta,
         "a non-expert near the cut moves it up"

@@ -139,8 +139,13 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
             let next = match args.order {
                 OrderArg::Queue => {
                     // The analyst answers one at a time: the queue's centre moves with each.
-                    let centre =
-                        review_centre(&score, result.statistic, &reviewed, result.theta_conf);
+                    let centre = review_centre(
+                        &score,
+                        result.statistic,
+                        &reviewed,
+                        result.theta_conf,
+                        result.labels_prior(),
+                    );
                     review_queue(&score, Some(&uncertainty), centre, &reviewed)
                         .first()
                         .copied()

@@ -423,6 +423,14 @@ pub struct FilterConfig {
     /// written before it existed: no (the top half).
     #[serde(default)]
     pub estimate_share: bool,
+    /// With review labels and `estimate_share`, run the same share check as without them and
+    /// start the labels' threshold from its cut: a normal prior of this sd (in fused quantile)
+    /// around it ([`crate::filter::fusion::ThresholdPrior`]), so a few labels refine the
+    /// measured share instead of starting again from the top half. `None`, or a check that did
+    /// not separate well enough to be used: a Beta(2, 2) on the top half. Files written before
+    /// it existed: `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels_prior_sd: Option<f64>,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
     /// Arithmetic of the classifier's matrix products (bf16 operands on AMX, f32 sums; results
@@ -463,6 +471,7 @@ impl FilterConfig {
             classifier_weight: EQUAL_WEIGHT,
             trusted_classifier: None,
             estimate_share: false,
+            labels_prior_sd: None,
             seed: 0,
             precision: Precision::Bf16,
         }

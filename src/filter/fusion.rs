@@ -179,6 +179,10 @@ pub struct Calibration {
     /// rules and in files written before it existed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta_sd: Option<f64>,
+    /// Where the threshold stood before the labels ([`ThresholdPrior`]: the share check's cut);
+    /// absent where they started from the top half's Beta(2, 2), and in older files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior: Option<ThresholdPrior>,
 }
 
 impl Calibration {
@@ -213,18 +217,34 @@ pub const THRESHOLD_SOFTNESS: f64 = 0.1;
 /// Points of the grid [`posterior_threshold`] integrates over.
 const THRESHOLD_GRID: usize = 400;
 
+/// What the fused rank's threshold is believed to be before any label: where the share check
+/// cut without labels (`theta`, a quantile: 1 minus the share it measured) and how far that may
+/// be off (`sd`, in quantile). Without one, [`posterior_threshold`] starts from a Beta(2, 2) on
+/// the top half.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ThresholdPrior {
+    /// The prior's centre, a fused quantile.
+    pub theta: f64,
+    /// Its sd, in fused quantile.
+    pub sd: f64,
+}
+
 /// The posterior mean of the fused rank's threshold `theta` (the share of episodes that are
-/// not expert) given reviewed episodes `(quantile, is_expert)`: a Beta(2, 2) prior (centred on
-/// the top half, the unreviewed default, and vanishing at 0 and 1) and a logistic likelihood,
+/// not expert) given reviewed episodes `(quantile, is_expert)` and a logistic likelihood,
 /// `p(expert | q) = 1 / (1 + exp(-(q - theta) / THRESHOLD_SOFTNESS))`, one factor per reviewed
-/// episode; integrated on a grid of [`THRESHOLD_GRID`] midpoints. Also the posterior sd. With no
-/// labels: (0.5, the prior's sd).
-pub fn posterior_threshold(reviewed: &[(f64, bool)]) -> (f64, f64) {
+/// episode; integrated on a grid of [`THRESHOLD_GRID`] midpoints. Also the posterior sd. The
+/// prior is a normal at `prior` (truncated to (0, 1)) where one is given, else a Beta(2, 2)
+/// (centred on the top half, the unreviewed default without a share check, and vanishing at 0
+/// and 1). With no labels: the prior's mean and sd.
+pub fn posterior_threshold(reviewed: &[(f64, bool)], prior: Option<ThresholdPrior>) -> (f64, f64) {
     let grid = |k: usize| (k as f64 + 0.5) / THRESHOLD_GRID as f64;
+    let log_prior = |theta: f64| match prior {
+        Some(p) => -0.5 * ((theta - p.theta) / p.sd).powi(2),
+        None => theta.ln() + (1.0 - theta).ln(),
+    };
     let log_posterior: Vec<f64> = (0..THRESHOLD_GRID)
         .map(|k| {
             let theta = grid(k);
-            let prior = theta.ln() + (1.0 - theta).ln();
             let likelihood: f64 = reviewed
                 .iter()
                 .map(|&(q, expert)| {
@@ -234,7 +254,7 @@ pub fn posterior_threshold(reviewed: &[(f64, bool)]) -> (f64, f64) {
                     -(1.0 + (-t.abs()).exp()).ln() + t.min(0.0)
                 })
                 .sum();
-            prior + likelihood
+            log_prior(theta) + likelihood
         })
         .collect();
     let peak = log_posterior
@@ -251,7 +271,7 @@ pub fn posterior_threshold(reviewed: &[(f64, bool)]) -> (f64, f64) {
         .map(|k| weights[k] * (grid(k) - mean).powi(2))
         .sum::<f64>()
         / total;
-    if reviewed.is_empty() {
+    if reviewed.is_empty() && prior.is_none() {
         return (0.5, var.sqrt());
     }
     (mean, var.sqrt())
@@ -280,6 +300,7 @@ pub fn calibrate(
         theta: 0.5,
         errors: 0,
         theta_sd: None,
+        prior: None,
     };
     let reviewed: Vec<(usize, bool)> = reviewed
         .iter()
@@ -293,16 +314,7 @@ pub fn calibrate(
         if reviewed.is_empty() {
             return best;
         }
-        let q = weighted_fused_quantiles(returns, classifier, default_weight);
-        let ranks: Vec<(f64, bool)> = reviewed.iter().map(|&(e, x)| (q[e], x)).collect();
-        let (theta, sd) = posterior_threshold(&ranks);
-        best.theta = theta;
-        best.theta_sd = Some(sd);
-        best.errors = ranks
-            .iter()
-            .filter(|&&(q, expert)| (q >= theta) != expert)
-            .count();
-        return best;
+        return calibrate_posterior(returns, classifier, &reviewed, default_weight, None);
     }
     let mut best_key = (usize::MAX, usize::MAX, f64::INFINITY);
     let mut weights = CLASSIFIER_WEIGHTS.to_vec();
@@ -346,12 +358,42 @@ pub fn calibrate(
                     theta,
                     errors,
                     theta_sd: None,
+                    prior: None,
                 };
                 best_key = key;
             }
         }
     }
     best
+}
+
+/// [`calibrate`] under [`ReviewThreshold::Posterior`] with the threshold's prior given: the
+/// weight stays `weight`, the threshold is [`posterior_threshold`] of the reviewed episodes'
+/// quantiles under it, and the calibration records the prior it started from.
+pub fn calibrate_posterior(
+    returns: &[f64],
+    classifier: &[f64],
+    reviewed: &[(usize, bool)],
+    weight: f64,
+    prior: Option<ThresholdPrior>,
+) -> Calibration {
+    let q = weighted_fused_quantiles(returns, classifier, weight);
+    let ranks: Vec<(f64, bool)> = reviewed
+        .iter()
+        .filter_map(|&(e, x)| Some((*q.get(e)?, x)))
+        .collect();
+    let (theta, sd) = posterior_threshold(&ranks, prior);
+    let errors = ranks
+        .iter()
+        .filter(|&&(q, expert)| (q >= theta) != expert)
+        .count();
+    Calibration {
+        classifier_weight: weight,
+        theta,
+        errors,
+        theta_sd: Some(sd),
+        prior,
+    }
 }
 
 /// `(x - mean) / sd` of each value (all 0 for a constant view): the mixture is fitted on the
@@ -666,24 +708,61 @@ mod tests {
     #[test]
     fn the_posterior_threshold_moves_past_one_sided_labels_and_stays_between_mixed_ones() {
         // No labels: the prior's mean, the top half.
-        let (theta, sd) = posterior_threshold(&[]);
+        let (theta, sd) = posterior_threshold(&[], None);
         assert_eq!(theta, 0.5);
         // Beta(2, 2): sd sqrt(1 / 20).
         assert!((sd - 0.05f64.sqrt()).abs() < 1e-3, "{sd}");
         // Five non-experts around the median: the cut moves well above them (a quarter set).
         let below: Vec<(f64, bool)> = [0.44, 0.47, 0.5, 0.53, 0.56].map(|q| (q, false)).to_vec();
-        let (up, up_sd) = posterior_threshold(&below);
+        let (up, up_sd) = posterior_threshold(&below, None);
         assert!(up > 0.68 && up < 0.85, "{up}");
         assert!(up_sd < sd, "{up_sd}");
         // Mirrored (experts below the median): mirrored threshold.
         let above: Vec<(f64, bool)> = below.iter().map(|&(q, _)| (1.0 - q, true)).collect();
-        let (down, _) = posterior_threshold(&above);
+        let (down, _) = posterior_threshold(&above, None);
         assert!((down - (1.0 - up)).abs() < 1e-9, "{down} {up}");
         // Mixed labels at the median keep the cut there, surer than the prior.
         let mixed = [(0.45, false), (0.48, false), (0.52, true), (0.55, true)];
-        let (mid, mid_sd) = posterior_threshold(&mixed);
+        let (mid, mid_sd) = posterior_threshold(&mixed, None);
         assert!((mid - 0.5).abs() < 1e-9, "{mid}");
         assert!(mid_sd < sd, "{mid_sd}");
+    }
+
+    #[test]
+    fn a_prior_at_the_measured_cut_holds_the_threshold_against_a_few_labels() {
+        // No labels: the prior's centre and (nearly: truncated at 4 sd) its sd.
+        let measured = ThresholdPrior {
+            theta: 0.4,
+            sd: 0.1,
+        };
+        let (theta, sd) = posterior_threshold(&[], Some(measured));
+        assert!((theta - 0.4).abs() < 1e-3, "{theta}");
+        assert!((sd - 0.1).abs() < 5e-3, "{sd}");
+        // Five non-experts at the cut move it up, less than from the top half's Beta(2, 2)
+        // (sd 0.22); ten move it further than five.
+        let half = ThresholdPrior {
+            theta: 0.5,
+            sd: 0.1,
+        };
+        let five: Vec<(f64, bool)> = [0.44, 0.47, 0.5, 0.53, 0.56].map(|q| (q, false)).to_vec();
+        let (held, held_sd) = posterior_threshold(&five, Some(half));
+        let (free, _) = posterior_threshold(&five, None);
+        assert!(held > 0.55 && held < free - 0.05, "{held} {free}");
+        assert!(held_sd < 0.1, "{held_sd}");
+        let ten: Vec<(f64, bool)> = five.iter().chain(&five).copied().collect();
+        assert!(posterior_threshold(&ten, Some(half)).0 > held + 0.02);
+        // Mixed labels at the measured cut keep it there, surer.
+        let mixed = [(0.35, false), (0.38, false), (0.42, true), (0.45, true)];
+        let (mid, mid_sd) = posterior_threshold(&mixed, Some(measured));
+        assert!((mid - 0.4).abs() < 1e-3, "{mid}");
+        assert!(mid_sd < sd, "{mid_sd}");
+        // The calibration records where it started.
+        let returns: Vec<f64> = (0..40).map(f64::from).collect();
+        let classifier = rank_scores(&returns);
+        let c = calibrate_posterior(&returns, &classifier, &[(20, false)], 0.5, Some(measured));
+        assert_eq!(c.prior, Some(measured));
+        assert_eq!(c.classifier_weight, 0.5);
+        assert!(c.theta > 0.4 && c.theta_sd.is_some(), "{c:?}");
     }
 
     #[test]
@@ -734,7 +813,7 @@ mod tests {
         assert_eq!(kept.classifier_weight, 0.6);
         let q = weighted_fused_quantiles(&returns, &backwards, 0.6);
         let ranks: Vec<(f64, bool)> = labels.iter().map(|&(e, x)| (q[e], x)).collect();
-        assert_eq!(kept.theta, posterior_threshold(&ranks).0);
+        assert_eq!(kept.theta, posterior_threshold(&ranks, None).0);
         assert_eq!(fixed.expert_share(), None, "the top half implies no share");
     }
 
@@ -743,15 +822,17 @@ mod tests {
         fn the_posterior_threshold_rises_with_each_non_expert_label(
             labels in proptest::collection::vec((0.0f64..1.0, proptest::bool::ANY), 0..12),
             extra in 0.0f64..1.0,
+            centred in proptest::option::of((0.05f64..0.95, 0.03f64..0.3)),
         ) {
-            let (theta, sd) = posterior_threshold(&labels);
+            let prior = centred.map(|(theta, sd)| ThresholdPrior { theta, sd });
+            let (theta, sd) = posterior_threshold(&labels, prior);
             proptest::prop_assert!(theta > 0.0 && theta < 1.0 && sd > 0.0);
             let mut more = labels.clone();
             more.push((extra, false));
-            proptest::prop_assert!(posterior_threshold(&more).0 >= theta - 1e-12);
+            proptest::prop_assert!(posterior_threshold(&more, prior).0 >= theta - 1e-12);
             let mut more = labels.clone();
             more.push((extra, true));
-            proptest::prop_assert!(posterior_threshold(&more).0 <= theta + 1e-12);
+            proptest::prop_assert!(posterior_threshold(&more, prior).0 <= theta + 1e-12);
         }
 
         #[test]

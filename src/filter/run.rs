@@ -8,10 +8,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold};
+use super::config::{
+    FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold, TrustedClassifier,
+};
 use super::fusion::{
-    Calibration, Fit, ReviewThreshold, ViewSeparation, auc, calibrate, rank_scores, standardise,
-    weighted_fused_quantiles,
+    Calibration, Fit, ThresholdPrior, ViewSeparation, auc, calibrate_posterior, rank_scores,
+    standardise, weighted_fused_quantiles,
 };
 use super::share::{
     CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share, refined_share,
@@ -189,6 +191,26 @@ impl FilterResult {
                 .map(|c| c.classifier_weight)
                 .or(trusted)
                 .unwrap_or(self.config.classifier_weight)
+        })
+    }
+
+    /// Where labels would start this result's threshold from (what the filter retrained with
+    /// them does, and the review queue centres by): the prior its labels had where it has
+    /// labels, else the share check's cut where the config starts labels from it
+    /// ([`FilterConfig::labels_prior_sd`]) and the check was used; `None` (a Beta(2, 2) on the
+    /// top half) otherwise.
+    pub fn labels_prior(&self) -> Option<ThresholdPrior> {
+        if let Some(c) = self.review.as_ref().and_then(|r| r.calibration) {
+            return c.prior;
+        }
+        let sd = self
+            .config
+            .labels_prior_sd
+            .filter(|sd| sd.is_finite() && *sd > 0.0)?;
+        let share = self.diagnostics.as_ref()?.share.as_ref()?;
+        share.used.then(|| ThresholdPrior {
+            theta: 1.0 - share.cut_share(),
+            sd,
         })
     }
 }
@@ -904,6 +926,79 @@ fn set_fused(scores: &mut [EpisodeScore], returns: &[f64], classifier_weight: f6
     }
 }
 
+/// The share check of a run's fused rank ([`super::share`]): the expert share its classifiers
+/// learn best, and the weight the rank it cuts is at. That is the recipe's, unless `trusted`
+/// says the classifier earned more (it separates the rank's splits well enough and, where the
+/// rule asks, its loop grew beyond its seed); then `scores`' fused ranks are re-made at the
+/// trusted weight and, where asked, the share measured again on them. The same check with
+/// labels and without.
+#[allow(clippy::too_many_arguments)]
+fn check_share(
+    ds: &Dataset,
+    config: &FilterConfig,
+    trusted: Option<TrustedClassifier>,
+    stalled: bool,
+    scores: &mut [EpisodeScore],
+    returns: &[f64],
+    sampling: &Sampling<'_>,
+    cancel: &AtomicBool,
+    progress: &mut (dyn FnMut(Progress) + Send),
+) -> Result<(ShareEstimate, f64)> {
+    let mut weight = config.classifier_weight;
+    let mut estimate = fit_share(&share_points(
+        ds,
+        config,
+        scores,
+        sampling,
+        (&CANDIDATE_SHARES, 0),
+        cancel,
+        progress,
+    )?);
+    // Classifiers that learn the fused rank's own split that well are per-step evidence worth
+    // more than the recipe's weight gives it; the share stays the one measured, the ranks it
+    // cuts are re-made.
+    let separated = trusted.filter(|t| estimate.separation >= t.min_separation);
+    // Separated well enough, but the loop's classifier learnt its seed alone.
+    estimate.trust_withheld = separated.is_some_and(|t| !t.may_trust(stalled));
+    if let Some(trusted) = separated
+        && trusted.may_trust(stalled)
+        && trusted.classifier_weight != weight
+    {
+        weight = trusted.classifier_weight;
+        set_fused(scores, returns, weight);
+        estimate.classifier_weight = Some(weight);
+        // The first check labelled its splits by the recipe's rank; on the trusted rank the
+        // split at the share is learnt best, and the peak places it.
+        if trusted.recheck_share && estimate.used {
+            // The first check's classifier seeds: on the same rank it would measure the same
+            // points.
+            let shares = (&CANDIDATE_SHARES[..], 0);
+            let mut curve = share_points(ds, config, scores, sampling, shares, cancel, progress)?;
+            // Half a candidate step below the peak: above it the points lean high.
+            if trusted.refine_peak
+                && let Some(peak) = peak_share(&curve)
+            {
+                let below = [refined_share(peak)];
+                let salt = CANDIDATE_SHARES.len();
+                curve.extend(share_points(
+                    ds,
+                    config,
+                    scores,
+                    sampling,
+                    (&below, salt),
+                    cancel,
+                    progress,
+                )?);
+                curve.sort_by(|a, b| a.share.total_cmp(&b.share));
+            }
+            if let Some(share) = peak_share(&curve) {
+                estimate.trusted = Some(TrustedShare { share, curve });
+            }
+        }
+    }
+    Ok((estimate, weight))
+}
+
 /// Each episode's uncertainty: the spread of `statistic` over the classifiers' own scores
 /// (for the fused rank: the fusion of the return with each classifier's view); 0 with one
 /// classifier. Returns the stability: the fraction of episodes that every classifier puts on
@@ -1492,33 +1587,48 @@ fn run_on_pool(
             // Whether the classifier is trusted is the data's to say, labels or not: where the
             // config asks, the same check as without them decides the weight (the labels set
             // only the cut), so a first label does not hand the rank back to the recipe's.
-            let recipe_weight = match config.trusted_classifier {
+            // Where the labels start from the share the check measured, it runs whole, as
+            // without labels.
+            let trusted = config.trusted_classifier.filter(|t| t.with_review);
+            let prior_sd = config
+                .labels_prior_sd
+                .filter(|sd| sd.is_finite() && *sd > 0.0 && config.estimate_share);
+            let (recipe_weight, prior) = match (prior_sd, trusted) {
+                (Some(sd), _) => {
+                    let (estimate, weight) = check_share(
+                        ds,
+                        config,
+                        trusted,
+                        stalled,
+                        &mut scores,
+                        &returns,
+                        &sampling,
+                        cancel,
+                        progress,
+                    )?;
+                    let prior = estimate.used.then(|| ThresholdPrior {
+                        theta: 1.0 - estimate.cut_share(),
+                        sd,
+                    });
+                    (weight, prior)
+                }
                 // A loop that stayed at its seed is not trusted whatever its separation: the
                 // check is not needed to say so.
-                Some(trusted)
-                    if trusted.with_review
-                        && config.estimate_share
-                        && trusted.may_trust(stalled) =>
-                {
+                (None, Some(trusted)) if config.estimate_share && trusted.may_trust(stalled) => {
                     let shares = (&CANDIDATE_SHARES[..], 0);
                     let estimate = fit_share(&share_points(
                         ds, config, &scores, &sampling, shares, cancel, progress,
                     )?);
-                    if trusted.trusts(estimate.separation, stalled) {
+                    let weight = if trusted.trusts(estimate.separation, stalled) {
                         trusted.classifier_weight
                     } else {
                         config.classifier_weight
-                    }
+                    };
+                    (weight, None)
                 }
-                _ => config.classifier_weight,
+                _ => (config.classifier_weight, None),
             };
-            let c = calibrate(
-                &returns,
-                &view,
-                &reviewed,
-                ReviewThreshold::Posterior,
-                recipe_weight,
-            );
+            let c = calibrate_posterior(&returns, &view, &reviewed, recipe_weight, prior);
             weight = c.classifier_weight;
             theta = c.theta;
             // The ranks the threshold was chosen on (the reviewed episodes select themselves
@@ -1533,60 +1643,18 @@ fn run_on_pool(
         } else if config.estimate_share {
             // No labels: the classifier's self-consistency says how many are expert, where it
             // separates the classes well enough to say it; otherwise the top half.
-            let mut estimate = fit_share(&share_points(
+            let (estimate, trusted_weight) = check_share(
                 ds,
                 config,
-                &scores,
+                config.trusted_classifier,
+                stalled,
+                &mut scores,
+                &returns,
                 &sampling,
-                (&CANDIDATE_SHARES, 0),
                 cancel,
                 progress,
-            )?);
-            // Classifiers that learn the fused rank's own split that well are per-step
-            // evidence worth more than the recipe's weight gives it; the share stays the
-            // one measured, the ranks it cuts are re-made.
-            let separated = config
-                .trusted_classifier
-                .filter(|t| estimate.separation >= t.min_separation);
-            // Separated well enough, but the loop's classifier learnt its seed alone.
-            estimate.trust_withheld = separated.is_some_and(|t| !t.may_trust(stalled));
-            if let Some(trusted) = separated
-                && trusted.may_trust(stalled)
-                && trusted.classifier_weight != weight
-            {
-                weight = trusted.classifier_weight;
-                set_fused(&mut scores, &returns, weight);
-                estimate.classifier_weight = Some(weight);
-                // The first check labelled its splits by the recipe's rank; on the trusted
-                // rank the split at the share is learnt best, and the peak places it.
-                if trusted.recheck_share && estimate.used {
-                    // The first check's classifier seeds: on the same rank it would measure
-                    // the same points.
-                    let shares = (&CANDIDATE_SHARES[..], 0);
-                    let mut curve =
-                        share_points(ds, config, &scores, &sampling, shares, cancel, progress)?;
-                    // Half a candidate step below the peak: above it the points lean high.
-                    if trusted.refine_peak
-                        && let Some(peak) = peak_share(&curve)
-                    {
-                        let below = [refined_share(peak)];
-                        let salt = CANDIDATE_SHARES.len();
-                        curve.extend(share_points(
-                            ds,
-                            config,
-                            &scores,
-                            &sampling,
-                            (&below, salt),
-                            cancel,
-                            progress,
-                        )?);
-                        curve.sort_by(|a, b| a.share.total_cmp(&b.share));
-                    }
-                    if let Some(share) = peak_share(&curve) {
-                        estimate.trusted = Some(TrustedShare { share, curve });
-                    }
-                }
-            }
+            )?;
+            weight = trusted_weight;
             // One cut, from what the estimate records: the trusted rank's peak, else the fit.
             if estimate.used {
                 theta = 1.0 - estimate.cut_share();
@@ -2153,6 +2221,68 @@ mod tests {
             .result;
         assert!(plain.diagnostics.unwrap().share.is_none());
         assert_eq!(plain.theta_conf, 0.5);
+    }
+
+    #[test]
+    fn labels_start_from_the_share_the_check_measured_where_the_config_asks() {
+        let (ds, expert) = by_construction();
+        let config = FilterConfig {
+            estimate_share: true,
+            labels_prior_sd: Some(0.1),
+            ..fusion_config()
+        };
+        let cancel = AtomicBool::new(false);
+        let checked = |config: &FilterConfig, labels: &[(usize, bool)]| {
+            let mut checks = 0;
+            let r = run_reviewed(&ds, config, &review(labels), &cancel, &mut |p| {
+                checks += usize::from(matches!(p, Progress::ShareCheck { .. }));
+            })
+            .unwrap()
+            .result;
+            (r, checks)
+        };
+        // Without labels the run is the one without the setting; its labels would start
+        // from its cut.
+        let (plain, _) = checked(&config, &[]);
+        let share = plain.diagnostics.as_ref().unwrap().share.clone().unwrap();
+        assert!(share.used, "{share:?}");
+        let measured = ThresholdPrior {
+            theta: 1.0 - share.cut_share(),
+            sd: 0.1,
+        };
+        assert_eq!(plain.labels_prior(), Some(measured));
+        let without = FilterConfig {
+            labels_prior_sd: None,
+            ..config.clone()
+        };
+        let (unset, _) = checked(&without, &[]);
+        assert_eq!(unset.episodes, plain.episodes);
+        assert_eq!(unset.labels_prior(), None);
+        // With labels the whole check runs (no trust configured: one curve) and the labels'
+        // threshold starts at its cut.
+        let labels = [(0, true), (1, false)];
+        let (r, checks) = checked(&config, &labels);
+        assert_eq!(checks, CANDIDATE_SHARES.len());
+        let c = r.review.as_ref().unwrap().calibration.unwrap();
+        let prior = c.prior.unwrap();
+        assert_eq!(prior.sd, 0.1);
+        // 14 of the 40 episodes are expert.
+        assert!((1.0 - prior.theta - 0.35).abs() <= 0.1, "{prior:?}");
+        assert_eq!(r.labels_prior(), c.prior);
+        assert!(r.diagnostics.as_ref().unwrap().share.is_none());
+        assert_eq!(r.theta_conf, c.theta);
+        assert!(r.episodes[0].selected && !r.episodes[1].selected);
+        let wrong = r
+            .episodes
+            .iter()
+            .zip(&expert)
+            .filter(|(e, x)| e.selected != **x)
+            .count();
+        assert!(wrong <= 4, "{wrong} wrong");
+        // Without the setting the labels start from the top half, and no check runs.
+        let (top_half, checks) = checked(&without, &labels);
+        assert_eq!(checks, 0);
+        assert_eq!(top_half.review.unwrap().calibration.unwrap().prior, None);
     }
 
     #[test]

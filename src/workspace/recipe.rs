@@ -30,6 +30,12 @@ pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 /// cost 0.02 of accuracy on the seed measured both ways (docs/RESULTS.md).
 pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 
+/// How far the default lets review labels move the threshold from the share check's cut
+/// ([`FilterConfig::labels_prior_sd`]), in fused quantile: one step of the check's candidate
+/// shares, about what five labels at the cut say on their own (docs/RESULTS.md: labels that
+/// refine the measured share).
+pub const LABELS_PRIOR_SD: f64 = 0.1;
+
 /// Where the default trusts the push classifier more ([`FilterConfig::trusted_classifier`]):
 /// from a share-check separation of 0.85 the fused rank the cut goes on weighs the classifier
 /// 0.9 and the return 0.1. Chosen on the push tuning sets (docs/RESULTS.md): the runs that
@@ -120,6 +126,7 @@ impl Recipe {
                 config.max_growth = Some(2.0);
                 config.final_fusion = true;
                 config.estimate_share = true;
+                config.labels_prior_sd = Some(LABELS_PRIOR_SD);
                 config.max_steps_per_turn = Some(ROBUST_MAX_STEPS_PER_TURN);
                 config.classifier_weight = match task {
                     // Data of another robot: nothing measured says which view is better.
@@ -404,6 +411,13 @@ mod tests {
         assert!(Recipe::Robust.config(Task::Push).estimate_share);
         assert!(Recipe::Robust.config(Task::Lift).estimate_share);
         assert!(!Recipe::Sift.config(Task::Push).estimate_share);
+        // Labels start from the measured share in the default only.
+        for task in [Task::Push, Task::Lift, Task::Generic] {
+            let sd = Recipe::Robust.config(task).labels_prior_sd;
+            assert_eq!(sd, Some(LABELS_PRIOR_SD));
+            assert_eq!(Recipe::Paper.config(task).labels_prior_sd, None);
+            assert_eq!(Recipe::Sift.config(task).labels_prior_sd, None);
+        }
         let half = FilterOptions {
             estimate_share: Some(false),
             ..FilterOptions::default()
