@@ -248,8 +248,9 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
                 _ => String::new(),
             };
             format!(
-                " (they set theta {:.3}{sure}, on the classifier weight {})",
+                " (they set theta {:.3}{sure}, {}, on the classifier weight {})",
                 c.theta,
+                sift::workspace::labels_start(&c),
                 short_decimal(c.classifier_weight, 2)
             )
         });

@@ -485,7 +485,8 @@ pub(crate) fn calibration_line(c: &sift::filter::fusion::Calibration) -> String 
         ));
     }
     line.push_str(&format!(
-        " on the fused rank with classifier weight {}, {} reviewed on the wrong side",
+        " {}, on the fused rank with classifier weight {}, {} reviewed on the wrong side",
+        sift::workspace::labels_start(c),
         sift::workspace::short_decimal(c.classifier_weight, 2),
         c.errors
     ));

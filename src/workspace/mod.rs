@@ -571,7 +571,7 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
     } else if share.used {
         format!(
             "cut at the expert share {}, where classifiers trained on splits of the fused rank \
-             agree best with their split (separation {}); labels from a review set it instead",
+             agree best with their split (separation {}); labels from a review start there and move it",
             short_decimal(share.share, 2),
             short_decimal(share.separation, 2),
         )
@@ -599,11 +599,24 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
     if let Some(t) = &share.trusted {
         sentence.push_str(&format!(
             "; measured again on that rank, the split learnt best is the top {}: the cut is \
-             there (labels from a review set it instead)",
+             there (labels from a review start there and move it)",
             short_decimal(t.share, 2)
         ));
     }
     sentence
+}
+
+/// Where review labels started the threshold they set, for both front ends: the share check's
+/// cut (as a share of experts, with the prior's sd) or the top half.
+pub fn labels_start(c: &crate::filter::fusion::Calibration) -> String {
+    match c.prior {
+        Some(p) => format!(
+            "from the share check's {:.0} % expert ± {:.0}",
+            100.0 * (1.0 - p.theta),
+            100.0 * p.sd
+        ),
+        None => "from the top half".to_string(),
+    }
 }
 
 #[cfg(test)]
@@ -674,6 +687,27 @@ mod short_decimal_tests {
         assert!(
             half.contains("separation 0.62, at least 0.7 needed"),
             "{half}"
+        );
+    }
+
+    #[test]
+    fn the_labels_start_from_the_share_check_or_the_top_half() {
+        use crate::filter::fusion::{Calibration, ThresholdPrior};
+        let mut c = Calibration {
+            classifier_weight: 0.5,
+            theta: 0.6,
+            errors: 0,
+            theta_sd: Some(0.05),
+            prior: None,
+        };
+        assert_eq!(super::labels_start(&c), "from the top half");
+        c.prior = Some(ThresholdPrior {
+            theta: 0.65,
+            sd: 0.1,
+        });
+        assert_eq!(
+            super::labels_start(&c),
+            "from the share check's 35 % expert ± 10"
         );
     }
 }
