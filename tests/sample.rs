@@ -690,10 +690,23 @@ fn a_review_file_is_honoured_and_recorded() {
     assert!(c["theta_sd"].as_f64().is_some_and(|sd| sd > 0.0), "{c}");
     assert!(
         stdout.contains("review labels: theta ")
-            && stdout
-                .contains("% of the episodes expert) on the fused rank with classifier weight 0.5"),
+            && stdout.contains("on the fused rank with classifier weight 0.5"),
         "{stdout}"
     );
+    // They start from the share check's cut where it measured one, else from the top half.
+    match c.get("prior") {
+        Some(prior) => {
+            assert_eq!(prior["sd"], 0.1, "{c}");
+            assert!(
+                stdout.contains("% of the episodes expert) from the share check's "),
+                "{stdout}"
+            );
+        }
+        None => assert!(
+            stdout.contains("% of the episodes expert) from the top half, "),
+            "{stdout}"
+        ),
+    }
     let ep = |e: usize| &r["episodes"][e];
     assert_eq!(ep(index(expert_row))["reviewed"], true);
     assert_eq!(ep(index(expert_row))["selected"], true);
