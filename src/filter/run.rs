@@ -2231,16 +2231,8 @@ mod tests {
             labels_prior_sd: Some(0.1),
             ..fusion_config()
         };
-        let cancel = AtomicBool::new(false);
-        let checked = |config: &FilterConfig, labels: &[(usize, bool)]| {
-            let mut checks = 0;
-            let r = run_reviewed(&ds, config, &review(labels), &cancel, &mut |p| {
-                checks += usize::from(matches!(p, Progress::ShareCheck { .. }));
-            })
-            .unwrap()
-            .result;
-            (r, checks)
-        };
+        let checked =
+            |config: &FilterConfig, labels: &[(usize, bool)]| checked_run(&ds, config, labels);
         // Without labels the run is the one without the setting; its labels would start
         // from its cut.
         let (plain, _) = checked(&config, &[]);
@@ -2298,16 +2290,8 @@ mod tests {
             trusted_classifier: trusted(min_separation, (true, true), (true, unless_stalled)),
             ..config.clone()
         };
-        let cancel = AtomicBool::new(false);
-        let checked = |config: &FilterConfig, labels: &[(usize, bool)]| {
-            let mut checks = 0;
-            let r = run_reviewed(&ds, config, &review(labels), &cancel, &mut |p| {
-                checks += usize::from(matches!(p, Progress::ShareCheck { .. }));
-            })
-            .unwrap()
-            .result;
-            (r, checks)
-        };
+        let checked =
+            |config: &FilterConfig, labels: &[(usize, bool)]| checked_run(&ds, config, labels);
         // Every separation (at least 0.5) passes 0.5: without the rule the stalled run trusts.
         let (trusted, _) = checked(&trusting(0.5, false), &[]);
         assert!(trusted.diagnostics.as_ref().unwrap().stalled);
@@ -2334,6 +2318,27 @@ mod tests {
             Some(config.classifier_weight)
         );
         assert!(reviewed.episodes[0].selected && !reviewed.episodes[39].selected);
+    }
+
+    /// A run with these review labels, and how many share-check candidates it measured.
+    fn checked_run(
+        ds: &Dataset,
+        config: &FilterConfig,
+        labels: &[(usize, bool)],
+    ) -> (FilterResult, usize) {
+        let mut checks = 0;
+        let r = run_reviewed(
+            ds,
+            config,
+            &review(labels),
+            &AtomicBool::new(false),
+            &mut |p| {
+                checks += usize::from(matches!(p, Progress::ShareCheck { .. }));
+            },
+        )
+        .unwrap()
+        .result;
+        (r, checks)
     }
 
     /// Trust at `classifier_weight` 1.0 from `min_separation`, the trusted check and its
