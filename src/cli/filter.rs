@@ -153,7 +153,7 @@ pub struct FilterArgs {
     /// The analyst's review labels (`episode,is_expert`; a subset of a labels file will do):
     /// reviewed experts are positives and reviewed non-experts real negatives in every turn,
     /// each reviewed episode's selection is its label, and with the default recipe the labels
-    /// set the fused rank's threshold (the share of experts they imply, instead of half).
+    /// set the fused rank's threshold (from the share check's cut, moved by what they imply).
     /// Default: `<stem>.review.csv` beside the dataset, when it exists.
     #[arg(long, conflicts_with = "no_review")]
     review: Option<PathBuf>,
