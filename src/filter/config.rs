@@ -440,6 +440,13 @@ pub struct FilterConfig {
 }
 
 impl FilterConfig {
+    /// The sd labels start from the share check's cut with ([`FilterConfig::labels_prior_sd`]):
+    /// `None` where the config does not ask, does not run the check, or gives no usable sd.
+    pub fn labels_prior_sd_in_use(&self) -> Option<f64> {
+        self.labels_prior_sd
+            .filter(|sd| sd.is_finite() && *sd > 0.0 && self.estimate_share)
+    }
+
     /// The defaults for a task.
     pub fn for_task(task: Task) -> Self {
         FilterConfig {

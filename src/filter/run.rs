@@ -203,10 +203,7 @@ impl FilterResult {
         if let Some(c) = self.review.as_ref().and_then(|r| r.calibration) {
             return c.prior;
         }
-        let sd = self
-            .config
-            .labels_prior_sd
-            .filter(|sd| sd.is_finite() && *sd > 0.0)?;
+        let sd = self.config.labels_prior_sd_in_use()?;
         let share = self.diagnostics.as_ref()?.share.as_ref()?;
         share.used.then(|| ThresholdPrior {
             theta: 1.0 - share.cut_share(),
@@ -1590,9 +1587,7 @@ fn run_on_pool(
             // Where the labels start from the share the check measured, it runs whole, as
             // without labels.
             let trusted = config.trusted_classifier.filter(|t| t.with_review);
-            let prior_sd = config
-                .labels_prior_sd
-                .filter(|sd| sd.is_finite() && *sd > 0.0 && config.estimate_share);
+            let prior_sd = config.labels_prior_sd_in_use();
             let (recipe_weight, prior) = match (prior_sd, trusted) {
                 (Some(sd), _) => {
                     let (estimate, weight) = check_share(
