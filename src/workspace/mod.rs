@@ -575,6 +575,19 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(share.share, 2),
             short_decimal(share.separation, 2),
         )
+    } else if share.separation >= crate::filter::share::MIN_SEPARATION {
+        // Separated well enough, but the fit put the share beyond the candidates: no candidate
+        // split is the share's, so the curve cannot place the cut.
+        let candidates = &crate::filter::share::CANDIDATE_SHARES;
+        format!(
+            "the top half: classifiers trained on splits of the fused rank fit the expert share \
+             {} (separation {}), outside the {}-{} the check measures; review a few near the \
+             cut and the labels set it",
+            short_decimal(share.share, 2),
+            short_decimal(share.separation, 2),
+            short_decimal(candidates[0], 2),
+            short_decimal(candidates[candidates.len() - 1], 2),
+        )
     } else {
         format!(
             "the top half: classifiers trained on splits of the fused rank separate too little \
@@ -688,6 +701,17 @@ mod short_decimal_tests {
             half.contains("separation 0.62, at least 0.7 needed"),
             "{half}"
         );
+        // Separated well, but the fit lies outside the candidates (a push set two fifths
+        // expert, one seed, fitted 0.19 at 0.97): the sentence says that, not "too little".
+        share.separation = 0.97;
+        share.share = 0.19;
+        let outside = super::share_sentence(&share);
+        assert!(outside.starts_with("the top half"), "{outside}");
+        assert!(
+            outside.contains("fit the expert share 0.19 (separation 0.97), outside the 0.2-0.8"),
+            "{outside}"
+        );
+        assert!(!outside.contains("too little"), "{outside}");
     }
 
     #[test]
