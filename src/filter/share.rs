@@ -148,6 +148,17 @@ pub fn shape(s: f64, pi: f64) -> f64 {
     }
 }
 
+/// Whether a fitted share lies inside the candidates' range (to half a grid step), where
+/// some candidate split is the share's and the curve can place the cut: one half of
+/// [`fit_share`]'s rule for using the estimate (the separation is the other).
+pub fn within_candidates(share: f64) -> bool {
+    let (lo, hi) = (
+        CANDIDATE_SHARES[0],
+        CANDIDATE_SHARES[CANDIDATE_SHARES.len() - 1],
+    );
+    (lo - GRID_STEP / 2.0..=hi + GRID_STEP / 2.0).contains(&share)
+}
+
 /// Least-squares fit of `pi` (on a grid of 0.01 in [0.05, 0.95]) and `A` (in [0.5, 1]) to
 /// `points`, and
 /// whether the estimate is to be used. Ties keep the smaller `pi`.
@@ -187,9 +198,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
     // share lies inside, less where it lies beyond (a curve that only falls fits a share
     // below the first candidate with any A: what it shows is the AUC at that candidate).
     let separation = 0.5 + a * shape(share.clamp(lo, hi), share);
-    let used = !points.is_empty()
-        && separation >= MIN_SEPARATION
-        && (lo - GRID_STEP / 2.0..=hi + GRID_STEP / 2.0).contains(&share);
+    let used = !points.is_empty() && separation >= MIN_SEPARATION && within_candidates(share);
     ShareEstimate {
         share,
         separation,

@@ -575,7 +575,9 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(share.share, 2),
             short_decimal(share.separation, 2),
         )
-    } else if share.separation >= crate::filter::share::MIN_SEPARATION {
+    } else if share.separation >= crate::filter::share::MIN_SEPARATION
+        && !crate::filter::share::within_candidates(share.share)
+    {
         // Separated well enough, but the fit put the share beyond the candidates: no candidate
         // split is the share's, so the curve cannot place the cut.
         let candidates = &crate::filter::share::CANDIDATE_SHARES;
