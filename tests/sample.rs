@@ -725,6 +725,8 @@ fn a_review_file_is_honoured_and_recorded() {
 
 #[test]
 fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("rounds");
     let run = common::sift_ok(&[
         "bench",
         "review",
@@ -735,6 +737,8 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
         "2",
         "--order",
         "random",
+        "--results",
+        results.to_str().unwrap(),
     ]);
     let stdout = String::from_utf8(run.stdout).unwrap();
     let rounds: Vec<serde_json::Value> = stdout
@@ -758,6 +762,36 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
     }
     // Labels known: the first round's accuracy on all episodes is the plain run's.
     assert_eq!(rounds[0]["accuracy"], rounds[0]["accuracy_unreviewed"]);
+    // `--results`: each round's result, reviewed as the round's line says, with its per-step
+    // sidecar beside it.
+    for (i, r) in rounds.iter().enumerate() {
+        let path = results.join(format!("round-{i}.json"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let result: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let reviewed = result["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|e| e["reviewed"] == true)
+            .count();
+        assert_eq!(
+            reviewed as u64,
+            r["labels"].as_u64().unwrap(),
+            "{}",
+            path.display()
+        );
+        assert!(
+            results
+                .join(format!("round-{i}.steps.safetensors"))
+                .is_file()
+        );
+    }
+    let files = std::fs::read_dir(&results).unwrap().count();
+    assert_eq!(
+        files,
+        2 * rounds.len(),
+        "one result and one sidecar a round"
+    );
 }
 
 #[test]

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -53,6 +53,11 @@ pub struct ReviewBenchArgs {
     /// The recipe the filter runs.
     #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
+    /// Also write each round's result to `DIR/round-N.json` (with its per-step sidecar), to
+    /// open a round in the app (`sift view DATASET --result DIR/round-1.json`) or look at its
+    /// ranks and calibration afterwards. Existing files there are replaced.
+    #[arg(long, value_name = "DIR")]
+    results: Option<PathBuf>,
 }
 
 /// One round's line.
@@ -107,6 +112,16 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
         eprintln!("round {round}: {} labels, filtering", reviewed.len());
         let outcome = filter::run_reviewed(&ws.ds, &config, &review, &cancel, &mut |_| {})?;
         let result = &outcome.result;
+        if let Some(dir) = &args.results {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating the results folder {}", dir.display()))?;
+            sift::formats::result::write_result(
+                &dir.join(format!("round-{round}.json")),
+                result,
+                Some(&outcome.step_probabilities),
+                sift::formats::Overwrite::Replace,
+            )?;
+        }
         let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
         let all = Confusion::of(&selected, &expert);
         let (sel, exp): (Vec<bool>, Vec<bool>) = (0..n)
