@@ -763,7 +763,7 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
     // Labels known: the first round's accuracy on all episodes is the plain run's.
     assert_eq!(rounds[0]["accuracy"], rounds[0]["accuracy_unreviewed"]);
     // `--results`: each round's result, reviewed as the round's line says, with its per-step
-    // sidecar beside it.
+    // sidecar and its review file beside it.
     for (i, r) in rounds.iter().enumerate() {
         let path = results.join(format!("round-{i}.json"));
         let text = std::fs::read_to_string(&path).unwrap();
@@ -786,11 +786,19 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
                 .is_file()
         );
     }
+    // The labels of the last round, as a review file the app opens.
+    let last = rounds.len() - 1;
+    let review = std::fs::read_to_string(results.join(format!("round-{last}.review.csv"))).unwrap();
+    assert!(review.starts_with("episode,is_expert\n"), "{review}");
+    assert_eq!(
+        review.lines().count() as u64,
+        1 + rounds[last]["labels"].as_u64().unwrap()
+    );
     let files = std::fs::read_dir(&results).unwrap().count();
     assert_eq!(
         files,
-        2 * rounds.len(),
-        "one result and one sidecar a round"
+        3 * rounds.len(),
+        "one result, its sidecar and its labels a round"
     );
 }
 

@@ -13,6 +13,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use sift::dataset::review::Review;
 use sift::filter::{self, ReviewLabels};
 use sift::selection::{Confusion, Overrides, review_centre, review_queue};
 use sift::workspace::{FilterOptions, OpenRequest, ResultChoice, ReviewChoice, Workspace};
@@ -53,9 +54,10 @@ pub struct ReviewBenchArgs {
     /// The recipe the filter runs.
     #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
-    /// Also write each round's result to `DIR/round-N.json` (with its per-step sidecar), to
-    /// open a round in the app (`sift view DATASET --result DIR/round-1.json`) or look at its
-    /// ranks and calibration afterwards. Existing files there are replaced.
+    /// Also write each round's result to `DIR/round-N.json` (with its per-step sidecar) and
+    /// the labels it was filtered with to `DIR/round-N.review.csv`, to open a round in the app
+    /// (`sift view DATASET --result DIR/round-1.json --review DIR/round-1.review.csv`) or look
+    /// at its ranks and calibration afterwards. Existing files there are replaced.
     #[arg(long, value_name = "DIR")]
     results: Option<PathBuf>,
 }
@@ -121,6 +123,13 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
                 Some(&outcome.step_probabilities),
                 sift::formats::Overwrite::Replace,
             )?;
+            // The review file names the file's episodes (a partial load starts later).
+            let first = ws.ds.origin().first_episode;
+            let mut labels = Review::empty(&dir.join(format!("round-{round}.review.csv")));
+            for (&e, &is_expert) in &reviewed {
+                labels.set(e + first, Some(is_expert));
+            }
+            sift::formats::write_review(&labels)?;
         }
         let selected: Vec<bool> = result.episodes.iter().map(|e| e.selected).collect();
         let all = Confusion::of(&selected, &expert);
