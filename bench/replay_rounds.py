@@ -9,7 +9,8 @@ enough to recompute the two choices the filter makes last:
                   the normal's sd, and a broad Beta(2, 2) mixed in with weight b, for each round
                   whose labels started from the share check's cut. Column 1 reproduces the run.
   weight DIR...   the top half of the fused rank (round 0, no labels) at other classifier
-                  weights (fusion::weighted_fused_quantiles on classifier_view's ranks).
+                  weights (fusion::weighted_fused_quantiles on classifier_view's ranks); a
+                  lift study: the 0.25 column reproduces the run where 0.25 is its weight.
 
 Both mirror the Rust (src/filter/fusion.rs) and check themselves against the stored run: the
 prior replay's first column must equal the recorded threshold, the weight replay's 0.25 column
