@@ -124,10 +124,9 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
                 sift::formats::Overwrite::Replace,
             )?;
             // The review file names the file's episodes (a partial load starts later).
-            let first = ws.ds.origin().first_episode;
             let mut labels = Review::empty(&dir.join(format!("round-{round}.review.csv")));
             for (&e, &is_expert) in &reviewed {
-                labels.set(e + first, Some(is_expert));
+                labels.set(ws.file_index(e), Some(is_expert));
             }
             sift::formats::write_review(&labels)?;
         }
