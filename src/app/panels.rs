@@ -411,9 +411,9 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
     .on_hover_text(
         "The fit's mean posterior, and the accuracy it expects of posterior >= 0.5 (the mean of \
          max(posterior, 1 - posterior)): only as good as the model. The fraction counts the \
-         episodes of weak policies that succeed as often as the expert: on every labelled set \
-         measured it was at most 0.01 below the true share and up to 0.31 above it, so review \
-         a few episodes near the cut to set it",
+         episodes of weak policies that succeed as often as the expert: on the labelled sets \
+         measured it ran from 0.18 below the true share to 0.31 above it, mostly above, so \
+         review a few episodes near the cut to set it",
     );
     let separations: Vec<String> = d
         .separation
@@ -524,11 +524,27 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 }
             });
             if f.recipe == sift::workspace::Recipe::Robust {
-                ui.weak(if f.estimate_share {
-                    "the loop below, then the fused rank of return and classifier, cut at the \
-                     expert share its classifiers measure (the top half where they cannot)"
-                } else {
-                    "the loop below, then the top half by the fused rank of return and classifier"
+                // The recipe's own settings for this data say whether the return bounds the cut
+                // (lift), so the sentence follows the recipe, not a list of tasks.
+                let bounded = state.data.as_ref().is_some_and(|d| {
+                    sift::workspace::Recipe::Robust
+                        .config(d.task())
+                        .bound_share_by_return
+                });
+                ui.weak(match (f.estimate_share, bounded) {
+                    (true, false) => {
+                        "the loop below, then the fused rank of return and classifier, cut at the \
+                         expert share its classifiers measure (the top half where they cannot)"
+                    }
+                    (true, true) => {
+                        "the loop below, then the fused rank of return and classifier, cut at the \
+                         expert share its classifiers measure, no higher than a two-class \
+                         mixture of the return puts it (the top half where they cannot)"
+                    }
+                    (false, _) => {
+                        "the loop below, then the top half by the fused rank of return and \
+                         classifier"
+                    }
                 });
                 ui.horizontal(|ui| {
                     let task = state.data.as_ref().map(|d| d.task());

@@ -75,8 +75,9 @@ pub enum RecipeArg {
     /// last one drifted from the return), the return weighing 0.75 on lift and 0.5 on push
     /// (0.1 where the share check's classifiers separate at 0.85 or more and the loop grew
     /// beyond its seed, the share then measured again on that rank, its peak refined half a
-    /// step below), cut at the expert
-    /// share its classifiers measure where they separate the classes, the top half otherwise.
+    /// step below), cut at the expert share its classifiers measure where they separate the
+    /// classes (on lift no higher than the share a two-class mixture of the return alone
+    /// puts on the experts), the top half otherwise.
     /// Above both return baselines on every push set measured and on most lift sets, not all
     /// (docs/RESULTS.md).
     Robust,

@@ -423,6 +423,14 @@ pub struct FilterConfig {
     /// written before it existed: no (the top half).
     #[serde(default)]
     pub estimate_share: bool,
+    /// Where the share check is used, cut at no more than the expert share of a two-class
+    /// mixture fitted to the return alone ([`crate::filter::fusion::Fit`] on one view): where
+    /// the return separates the classes (lift), that share follows the truth, while the check
+    /// leans above it where a weak policy nearly as good as the expert ranks just below it
+    /// ([`crate::filter::share::ShareEstimate::return_bound`]). Files written before it
+    /// existed: no.
+    #[serde(default)]
+    pub bound_share_by_return: bool,
     /// With review labels and `estimate_share`, run the same share check as without them and
     /// start the labels' threshold from its cut: a normal prior of this sd (in fused quantile)
     /// around it ([`crate::filter::fusion::ThresholdPrior`]), so a few labels refine the
@@ -478,6 +486,7 @@ impl FilterConfig {
             classifier_weight: EQUAL_WEIGHT,
             trusted_classifier: None,
             estimate_share: false,
+            bound_share_by_return: false,
             labels_prior_sd: None,
             seed: 0,
             precision: Precision::Bf16,

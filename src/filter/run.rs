@@ -219,8 +219,9 @@ pub struct Diagnostics {
     /// The estimated fraction of expert episodes: the mean posterior of a two-class mixture
     /// fitted to the rank scores of the return and the classifier ([`super::fusion::Fit`]).
     /// It counts the episodes of weak policies that succeed about as often as the expert (what
-    /// the return separates is success): on the labelled sets measured it ran from 0.01 below
-    /// the true share to 0.31 above it (docs/RESULTS.md), so it is an upper estimate.
+    /// the return separates is success): on the labelled sets measured it ran from 0.18 below
+    /// the true share to 0.31 above it, mostly above (docs/RESULTS.md); it moves with the
+    /// classifier's seed.
     pub expert_fraction: f64,
     /// The accuracy the fitted model expects of `posterior >= 0.5`: the mean of max(posterior,
     /// 1 - posterior). Label-free; only as good as the model (two classes, a Gaussian each on
@@ -927,8 +928,9 @@ fn set_fused(scores: &mut [EpisodeScore], returns: &[f64], classifier_weight: f6
 /// learn best, and the weight the rank it cuts is at. That is the recipe's, unless `trusted`
 /// says the classifier earned more (it separates the rank's splits well enough and, where the
 /// rule asks, its loop grew beyond its seed); then `scores`' fused ranks are re-made at the
-/// trusted weight and, where asked, the share measured again on them. The same check with
-/// labels and without.
+/// trusted weight and, where asked, the share measured again on them; where the config
+/// bounds the cut by the return's own mixture, a cut above its share goes there. The same
+/// check with labels and without.
 #[allow(clippy::too_many_arguments)]
 fn check_share(
     ds: &Dataset,
@@ -992,6 +994,9 @@ fn check_share(
                 estimate.trusted = Some(TrustedShare { share, curve });
             }
         }
+    }
+    if config.bound_share_by_return {
+        estimate.bound_by_return(Fit::new(&[returns]).expert_fraction());
     }
     Ok((estimate, weight))
 }
@@ -2078,7 +2083,40 @@ mod tests {
         let wrong = selected.iter().zip(&expert).filter(|(s, x)| s != x).count();
         assert!(wrong <= 4, "{wrong} wrong: {selected:?}");
         assert_eq!(share.classifier_weight, None);
+        assert_eq!(
+            share.return_bound, None,
+            "the config does not bound the cut"
+        );
         assert_eq!(r.fused_classifier_weight(), Some(config.classifier_weight));
+        // Bounded by the return's mixture: the same check (the same seeds), the cut at the
+        // lower of its share and the return's, and the bound recorded where it bound.
+        let bounded = run(
+            &ds,
+            &FilterConfig {
+                bound_share_by_return: true,
+                ..config.clone()
+            },
+            &AtomicBool::new(false),
+            &mut |_| {},
+        )
+        .unwrap()
+        .result;
+        let d = bounded.diagnostics.as_ref().unwrap();
+        let b = d.share.clone().unwrap();
+        assert_eq!(
+            (b.share, b.curve.clone()),
+            (share.share, share.curve.clone())
+        );
+        let returns: Vec<f64> = episode_stats(&ds).iter().map(|s| s.return_).collect();
+        let by_return = Fit::new(&[&returns]).expert_fraction();
+        assert_eq!(
+            b.return_bound,
+            (by_return < share.share).then_some(by_return)
+        );
+        assert!((bounded.theta_conf - (1.0 - share.share.min(by_return))).abs() < 1e-12);
+        for e in &bounded.episodes {
+            assert_eq!(e.selected, e.fused.unwrap() >= bounded.theta_conf);
+        }
         // A classifier that separates that well is trusted where the config says so: the same
         // share, cut on the ranks of the classifier alone.
         let trusting_with = |min_separation: f64, (recheck_share, refine_peak): (bool, bool)| {

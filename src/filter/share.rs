@@ -95,6 +95,12 @@ pub struct ShareEstimate {
     /// `share`. Absent otherwise (and in files written before it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trusted: Option<TrustedShare>,
+    /// The expert share of the return's own two-class mixture where the config bounds the cut
+    /// by it ([`crate::filter::FilterConfig::bound_share_by_return`]) and it lay below the
+    /// share the check measured: the cut is there instead. Absent otherwise (and in files
+    /// written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub return_bound: Option<f64>,
 }
 
 /// The share check measured on the rank that trusts the classifier.
@@ -107,9 +113,24 @@ pub struct TrustedShare {
 }
 
 impl ShareEstimate {
-    /// The share the run cut at where it used the check: the trusted rank's peak, else the fit.
-    pub fn cut_share(&self) -> f64 {
+    /// The share the check measured for the cut: the trusted rank's peak, else the fit.
+    pub fn measured_share(&self) -> f64 {
         self.trusted.as_ref().map_or(self.share, |t| t.share)
+    }
+
+    /// The share the run cut at where it used the check: the measured share, or the return's
+    /// where that bound it.
+    pub fn cut_share(&self) -> f64 {
+        let measured = self.measured_share();
+        self.return_bound.map_or(measured, |b| measured.min(b))
+    }
+
+    /// Bounds the cut by `share`, the return mixture's expert share, where the check is used
+    /// and measured more ([`ShareEstimate::return_bound`]); a share outside (0, 1) bounds
+    /// nothing.
+    pub fn bound_by_return(&mut self, share: f64) {
+        self.return_bound =
+            (self.used && share > 0.0 && share < self.measured_share()).then_some(share);
     }
 }
 
@@ -207,6 +228,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         trust_withheld: false,
         curve: points.to_vec(),
         trusted: None,
+        return_bound: None,
     }
 }
 
@@ -300,6 +322,50 @@ mod tests {
         };
         assert_eq!(estimate.cut_share(), 0.4);
         assert_eq!(fit_share(&points).cut_share(), fit_share(&points).share);
+    }
+
+    #[test]
+    fn the_return_bounds_the_cut_from_above_only_where_the_check_is_used() {
+        // lift-tune-cap (40 % expert, 20 % lift ep2200 nearly as good ranked below it), the
+        // default's seed 0: the curve peaks twice (the expert's split and the one with ep2200)
+        // and the fit leans to 0.63; the return's mixture said 0.41.
+        let points = measured([0.554, 0.654, 0.791, 0.655, 0.772, 0.812, 0.666]);
+        let mut estimate = fit_share(&points);
+        assert!(
+            estimate.used && (estimate.share - 0.63).abs() < 0.02,
+            "{estimate:?}"
+        );
+        estimate.bound_by_return(0.41);
+        assert_eq!(
+            (estimate.return_bound, estimate.cut_share()),
+            (Some(0.41), 0.41)
+        );
+        assert_eq!(estimate.measured_share(), estimate.share);
+        // A share above the measured one, or outside (0, 1), bounds nothing.
+        for share in [0.7, 0.0, f64::NAN] {
+            estimate.bound_by_return(share);
+            assert_eq!(estimate.return_bound, None, "{share}");
+            assert_eq!(estimate.cut_share(), estimate.share);
+        }
+        // Nor where the check was not used (the run keeps the top half).
+        let mut unused = ShareEstimate {
+            used: false,
+            ..estimate.clone()
+        };
+        unused.bound_by_return(0.41);
+        assert_eq!(unused.return_bound, None);
+        // On the trusted rank the bound applies to its peak.
+        let mut trusted = ShareEstimate {
+            trusted: Some(TrustedShare {
+                share: 0.5,
+                curve: points.clone(),
+            }),
+            ..estimate
+        };
+        trusted.bound_by_return(0.45);
+        assert_eq!(trusted.cut_share(), 0.45);
+        trusted.bound_by_return(0.55);
+        assert_eq!(trusted.cut_share(), 0.5);
     }
 
     proptest! {

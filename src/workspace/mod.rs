@@ -561,7 +561,8 @@ pub fn short_decimal(x: f64, places: usize) -> String {
 /// What the label-free default's cut stands on, one sentence for both front ends: the share
 /// the classifier's self-consistency measured, or the top half and why.
 pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
-    let mut sentence = if share.used && share.trusted.is_some() {
+    let bounded = share.return_bound.filter(|_| share.used);
+    let mut sentence = if share.used && (share.trusted.is_some() || bounded.is_some()) {
         format!(
             "classifiers trained on splits of the fused rank fit the expert share {} \
              (separation {})",
@@ -618,6 +619,13 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(t.share, 2)
         ));
     }
+    if let Some(bound) = bounded {
+        sentence.push_str(&format!(
+            "; a two-class mixture of the return alone puts the share lower, at {}: the cut is \
+             there instead (labels from a review start there and move it)",
+            short_decimal(bound, 2)
+        ));
+    }
     sentence
 }
 
@@ -659,11 +667,24 @@ mod short_decimal_tests {
             trust_withheld: false,
             curve: Vec::new(),
             trusted: None,
+            return_bound: None,
         };
         let used = super::share_sentence(&share);
         assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
         assert!(used.contains("separation 0.88"), "{used}");
         assert!(!used.contains("weighs"), "{used}");
+        share.return_bound = Some(0.31);
+        let bounded = super::share_sentence(&share);
+        assert!(
+            bounded.starts_with(
+                "classifiers trained on splits of the fused rank fit the expert share 0.37"
+            ) && bounded.ends_with(
+                "alone puts the share lower, at 0.31: the cut is there instead (labels from a review \
+                 start there and move it)"
+            ),
+            "{bounded}"
+        );
+        share.return_bound = None;
         share.trust_withheld = true;
         let withheld = super::share_sentence(&share);
         assert!(

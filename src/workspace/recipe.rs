@@ -84,7 +84,9 @@ pub enum Recipe {
     /// ([`crate::filter::share`]) where its classifiers separate the classes, at the top half
     /// otherwise. The return carries lift, where the per-step classifier cannot tell the
     /// checkpoints apart: there the classifier weighs [`LIFT_CLASSIFIER_WEIGHT`] and the
-    /// return the rest; the classifier carries push, where experts fail and weak checkpoints
+    /// return the rest, and the cut goes no higher than the share a two-class mixture of the
+    /// return alone puts on the experts ([`FilterConfig::bound_share_by_return`]); the
+    /// classifier carries push, where experts fail and weak checkpoints
     /// succeed: there the two weigh the same, and the classifier 0.9 where the share check's
     /// classifiers separate well, the share then measured again on that rank
     /// ([`PUSH_TRUSTED_CLASSIFIER`]). Each classifier's turn trains
@@ -137,6 +139,10 @@ impl Recipe {
                 // still ranked better than the fused rank (lift-hold-2), and another robot's
                 // data has no measurement.
                 config.trusted_classifier = (task == Task::Push).then_some(PUSH_TRUSTED_CLASSIFIER);
+                // Measured on lift, where the return separates the classes best and the check's
+                // curve rises again at the split that takes in a near-expert checkpoint
+                // (docs/RESULTS.md); on push the return does not separate them.
+                config.bound_share_by_return = task == Task::Lift;
             }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
@@ -410,6 +416,15 @@ mod tests {
     fn the_default_measures_the_share_and_the_top_half_is_a_choice() {
         assert!(Recipe::Robust.config(Task::Push).estimate_share);
         assert!(Recipe::Robust.config(Task::Lift).estimate_share);
+        assert!(Recipe::Robust.config(Task::Lift).bound_share_by_return);
+        for config in [
+            Recipe::Robust.config(Task::Push),
+            Recipe::Robust.config(Task::Generic),
+            Recipe::Sift.config(Task::Lift),
+            Recipe::Paper.config(Task::Lift),
+        ] {
+            assert!(!config.bound_share_by_return);
+        }
         assert!(!Recipe::Sift.config(Task::Push).estimate_share);
         // Labels start from the measured share in the default only.
         for task in [Task::Push, Task::Lift, Task::Generic] {
