@@ -11,6 +11,12 @@ enough to recompute the two choices the filter makes last:
   weight DIR...   the top half of the fused rank (round 0, no labels) at other classifier
                   weights (fusion::weighted_fused_quantiles on classifier_view's ranks); a
                   lift study: the 0.25 column reproduces the run where 0.25 is its weight.
+  cut RESULT...   the unlabelled cut of the fused rank at other label-free shares: the share
+                  check's (as run), the two-view mixture's (diagnostics.expert_fraction), a
+                  mixture of the return alone (fusion::Fit on one view), the lower of the
+                  check's and a mixture's, and the top half; each file a RESULT.json of a run
+                  without labels (`KEEP=DIR bench/filter_suite.sh` or a bench's round-0.json).
+                  Column "check" reproduces the run where the check was used.
 
 Both mirror the Rust (src/filter/fusion.rs) and check themselves against the stored run: the
 prior replay's first column must equal the recorded threshold, the weight replay's 0.25 column
@@ -18,6 +24,7 @@ the recorded fused ranks (it prints how many match). Usage:
 
   bench/replay_rounds.py prior  LABELS.csv DIR [DIR...]
   bench/replay_rounds.py weight LABELS.csv DIR [DIR...]
+  bench/replay_rounds.py cut    LABELS.csv RESULT.json [RESULT.json...]
 """
 import csv
 import glob
@@ -122,11 +129,70 @@ def weight(rows, dirs):
         print(f"{d} used={share.get('used')} {share.get('separation', 0):.2f} {ran:.3f} | " + " ".join(cells) + f" | {same}/{len(eps)}")
 
 
+EM_ITERATIONS, MIN_VARIANCE, WEIGHT_FLOOR = 200, 0.01, 0.02  # fusion.rs
+
+
+def standardise(values):
+    n = len(values)
+    mean = sum(values) / n
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / n)
+    return [(v - mean) / sd if sd > 0 else 0.0 for v in values]
+
+
+def mixture_share(views):
+    """fusion::Fit::new's expert fraction: a two-class diagonal normal mixture by EM."""
+    scores = [standardise(v) for v in views]
+    n = len(scores[0])
+    post = [1.0 if scores[0][e] > 0 else 0.0 for e in range(n)]
+    params = [[0.0, 1.0, 0.0, 1.0] for _ in scores]
+    weight = 0.5
+    for _ in range(EM_ITERATIONS):
+        weight = min(max(sum(post) / n, WEIGHT_FLOOR), 1 - WEIGHT_FLOOR)
+        for k, s in enumerate(scores):
+            out = []
+            for wf in (lambda w: w, lambda w: 1 - w):
+                total = max(sum(wf(w) for w in post), 1e-9)
+                m = sum(wf(w) * x for x, w in zip(s, post)) / total
+                v = sum(wf(w) * (x - m) ** 2 for x, w in zip(s, post)) / total
+                out += [m, max(v, MIN_VARIANCE)]
+            params[k] = out
+        new = []
+        for e in range(n):
+            lr = math.log(weight / (1 - weight))
+            for s, p in zip(scores, params):
+                x = s[e]
+                lr += -0.5 * (math.log(p[1]) + (x - p[0]) ** 2 / p[1]) + 0.5 * (math.log(p[3]) + (x - p[2]) ** 2 / p[3])
+            new.append(1 / (1 + math.exp(-lr)) if lr >= 0 else math.exp(lr) / (1 + math.exp(lr)))
+        post = new
+    share = sum(post) / n
+    return 1 - share if params[0][0] < params[0][2] else share
+
+
+def cut(rows, files):
+    print("run truth | check (used) mix ret | ran | top-half check mix ret min(check,mix) min(check,ret) | best (share)")
+    for path in files:
+        r = json.load(open(path))
+        eps = r["episodes"]
+        truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
+        d = r.get("diagnostics") or {}
+        share = d.get("share") or {}
+        check = (share.get("trusted") or {}).get("share", share.get("share")) if share.get("used") else 0.5
+        mix = d["expert_fraction"]
+        ret = mixture_share([[float(rows[e["index"]]["return"]) for e in eps]])
+        at = lambda s: accuracy([e["fused"] >= 1 - s - 1e-12 for e in eps], truth)
+        shares = [0.5, check, mix, ret, min(check, mix), min(check, ret)]
+        best = max((at(k / len(eps)), k / len(eps)) for k in range(len(eps) + 1))
+        ran = accuracy([e["selected"] for e in eps], truth)
+        print(f"{os.path.basename(path)} {sum(truth) / len(truth):.2f} | {check:.2f} ({share.get('used')}) {mix:.2f} {ret:.2f} | {ran:.3f} | "
+              + " ".join(f"{at(s):.3f}" for s in shares) + f" | {best[0]:.3f} ({best[1]:.2f})")
+
+
 def main():
-    if len(sys.argv) < 4 or sys.argv[1] not in ("prior", "weight"):
+    modes = {"prior": prior, "weight": weight, "cut": cut}
+    if len(sys.argv) < 4 or sys.argv[1] not in modes:
         sys.exit(__doc__)
     rows = {int(r["episode"]): r for r in csv.DictReader(open(sys.argv[2]))}
-    (prior if sys.argv[1] == "prior" else weight)(rows, sys.argv[3:])
+    modes[sys.argv[1]](rows, sys.argv[3:])
 
 
 if __name__ == "__main__":
