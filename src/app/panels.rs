@@ -524,13 +524,14 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                 }
             });
             if f.recipe == sift::workspace::Recipe::Robust {
-                // The recipe's own settings for this data say whether the return bounds the cut
-                // (lift), so the sentence follows the recipe, not a list of tasks.
-                let bounded = state.data.as_ref().is_some_and(|d| {
-                    sift::workspace::Recipe::Robust
-                        .config(d.task())
-                        .bound_share_by_return
-                });
+                // The default recipe for this data, built once a frame: whether the return
+                // bounds its cut (the sentence follows the recipe, not a list of tasks), its
+                // weight and the trusted weight it may switch to.
+                let recipe = state
+                    .data
+                    .as_ref()
+                    .map(|d| sift::workspace::Recipe::Robust.config(d.task()));
+                let bounded = recipe.as_ref().is_some_and(|c| c.bound_share_by_return);
                 ui.weak(match (f.estimate_share, bounded) {
                     (true, false) => {
                         "the loop below, then the fused rank of return and classifier, cut at the \
@@ -547,10 +548,6 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     }
                 });
                 ui.horizontal(|ui| {
-                    let task = state.data.as_ref().map(|d| d.task());
-                    // The default recipe for this data, built once a frame: its weight and
-                    // the trusted weight it may switch to.
-                    let recipe = task.map(|t| sift::workspace::Recipe::Robust.config(t));
                     let recipe_weight = recipe
                         .as_ref()
                         .map_or(sift::filter::fusion::EQUAL_WEIGHT, |c| c.classifier_weight);

@@ -561,7 +561,8 @@ pub fn short_decimal(x: f64, places: usize) -> String {
 /// What the label-free default's cut stands on, one sentence for both front ends: the share
 /// the classifier's self-consistency measured, or the top half and why.
 pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
-    let bounded = share.return_bound.filter(|_| share.used);
+    // Set only where the check was used (`ShareEstimate::bound_by_return`).
+    let bounded = share.return_bound;
     let mut sentence = if share.used && (share.trusted.is_some() || bounded.is_some()) {
         format!(
             "classifiers trained on splits of the fused rank fit the expert share {} \
