@@ -456,8 +456,11 @@ fn filter_writes_a_result_file_with_the_documented_fields() {
         "{stdout}"
     );
     assert!(
-        stdout.contains("(or less: weak episodes that succeed as often count too)"),
-        "the expert fraction says it is an upper estimate: {stdout}"
+        stdout.contains(
+            "(a two-class mixture of return and classifier: weak episodes that succeed as \
+             often count with the experts)"
+        ),
+        "the expert fraction says what it is: {stdout}"
     );
     let turn = &r["turns"][0];
     assert_eq!(

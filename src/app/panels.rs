@@ -404,7 +404,7 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
             "From the run's two-class mixture fit of the return and the classifier: no labels used",
         );
     ui.label(format!(
-        "expert fraction {:.0} % or less  ·  estimated accuracy {:.0} %",
+        "expert fraction {:.0} %  ·  estimated accuracy {:.0} %",
         100.0 * d.expert_fraction,
         100.0 * d.estimated_accuracy
     ))

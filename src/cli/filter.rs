@@ -231,7 +231,7 @@ pub fn diagnostics_line(d: &filter::Diagnostics) -> String {
         .map(|s| format!("{} {:.2}", s.view, s.d_prime))
         .collect();
     format!(
-        "diagnostics (no labels): expert fraction {:.2} (or less: weak episodes that succeed as often count too), estimated accuracy {:.3}, stability {:.3}; separation d' {}: leans on the {}; agreement of return and classifier {:.2}{}; mean uncertainty {:.3}, {} episode(s) within one uncertainty of theta",
+        "diagnostics (no labels): expert fraction {:.2} (a two-class mixture of return and classifier: weak episodes that succeed as often count with the experts), estimated accuracy {:.3}, stability {:.3}; separation d' {}: leans on the {}; agreement of return and classifier {:.2}{}; mean uncertainty {:.3}, {} episode(s) within one uncertainty of theta",
         d.expert_fraction,
         d.estimated_accuracy,
         d.stability,

@@ -1712,8 +1712,6 @@ fn run_on_pool(
     })
 }
 
-/// The last turn's label-free account: the fit's expert fraction, its expected accuracy, the
-/// views' separations, and how many episodes the classifiers disagree on.
 /// Pearson's correlation of two columns (0 when either is constant).
 fn correlation(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().max(1) as f64;
@@ -1731,6 +1729,8 @@ fn correlation(a: &[f64], b: &[f64]) -> f64 {
     }
 }
 
+/// The last turn's label-free account: the fit's expert fraction, its expected accuracy, the
+/// views' separations, and how many episodes the classifiers disagree on.
 fn diagnostics(
     fit: &Fit,
     scores: &[EpisodeScore],
