@@ -17,6 +17,12 @@ enough to recompute the two choices the filter makes last:
                   check's and a mixture's, and the top half; each file a RESULT.json of a run
                   without labels (`KEEP=DIR bench/filter_suite.sh` or a bench's round-0.json).
                   Column "check" reproduces the run where the check was used.
+  tier RESULT...  the same runs' cut (as run) on other rankings: the fused rank (reproduces the
+                  run), the fused rank in the return's two tiers (every episode the return's
+                  own mixture puts on the expert side first), the return alone, weight 0.1,
+                  and the cut at the return's share wherever the check was used.
+  returns LABELS...  the return's own mixture per labels sidecar (share, d', the accuracy it
+                  expects; label-free) beside the truth's share and the return's AUC.
 
 Both mirror the Rust (src/filter/fusion.rs) and check themselves against the stored run: the
 prior replay's first column must equal the recorded threshold, the weight replay's 0.25 column
@@ -25,6 +31,8 @@ the recorded fused ranks (it prints how many match). Usage:
   bench/replay_rounds.py prior  LABELS.csv DIR [DIR...]
   bench/replay_rounds.py weight LABELS.csv DIR [DIR...]
   bench/replay_rounds.py cut    LABELS.csv RESULT.json [RESULT.json...]
+  bench/replay_rounds.py tier   LABELS.csv RESULT.json [RESULT.json...]
+  bench/replay_rounds.py returns LABELS.csv [LABELS.csv...]
 """
 import csv
 import glob
@@ -139,8 +147,9 @@ def standardise(values):
     return [(v - mean) / sd if sd > 0 else 0.0 for v in values]
 
 
-def mixture_share(views):
-    """fusion::Fit::new's expert fraction: a two-class diagonal normal mixture by EM."""
+def mixture_posterior(views):
+    """fusion::Fit::new's posterior p(expert | views): a two-class diagonal normal mixture by EM
+    (the expert component the one with the higher mean in the first view)."""
     scores = [standardise(v) for v in views]
     n = len(scores[0])
     post = [1.0 if scores[0][e] > 0 else 0.0 for e in range(n)]
@@ -164,8 +173,13 @@ def mixture_share(views):
                 lr += -0.5 * (math.log(p[1]) + (x - p[0]) ** 2 / p[1]) + 0.5 * (math.log(p[3]) + (x - p[2]) ** 2 / p[3])
             new.append(1 / (1 + math.exp(-lr)) if lr >= 0 else math.exp(lr) / (1 + math.exp(lr)))
         post = new
-    share = sum(post) / n
-    return 1 - share if params[0][0] < params[0][2] else share
+    return [1 - w for w in post] if params[0][0] < params[0][2] else post
+
+
+def mixture_share(views):
+    """fusion::Fit::new's expert fraction: a two-class diagonal normal mixture by EM."""
+    post = mixture_posterior(views)
+    return sum(post) / len(post)
 
 
 def cut(rows, files):
@@ -187,8 +201,72 @@ def cut(rows, files):
               + " ".join(f"{at(s):.3f}" for s in shares) + f" | {best[0]:.3f} ({best[1]:.2f})")
 
 
+def tier(rows, files):
+    """The cut as run (the same share) on other rankings: the fused rank (reproduces the run), the
+    fused rank inside the return's two-class tiers (every episode the return's mixture puts on
+    the expert side ahead of every other, the fused rank within each), the return alone, and the
+    fused rank at classifier weights 0.1 and 0.0."""
+    print("run truth | cut ret_share | ran | fused tier return w0.1 | at the return's share: fused tier | tier_top tier_size")
+    for path in files:
+        r = json.load(open(path))
+        eps = r["episodes"]
+        n = len(eps)
+        truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
+        returns = [float(rows[e["index"]]["return"]) for e in eps]
+        share = (r.get("diagnostics") or {}).get("share") or {}
+        cut_share = 0.5
+        if share.get("used"):
+            cut_share = (share.get("trusted") or {}).get("share", share.get("share"))
+            if share.get("return_bound") is not None:
+                cut_share = min(cut_share, share["return_bound"])
+        post = mixture_posterior([returns])
+        upper = [p >= 0.5 for p in post]
+
+        def at_cut(q, share=cut_share):
+            # The Rust cut: a quantile at or above 1 - share.
+            return accuracy([x >= 1 - share - 1e-12 for x in q], truth)
+
+        fused = [e["fused"] for e in eps]
+        ret = rank_scores(returns)
+        cls = [(a + b) / 2 for a, b in zip(rank_scores([e["confidence"] for e in eps]), rank_scores([e["min"] for e in eps]))]
+        ran = accuracy([e["selected"] for e in eps], truth)
+        rankings = [fused, quantiles([q + u for q, u in zip(fused, upper)]), quantiles(returns), quantiles([0.9 * a + 0.1 * b for a, b in zip(ret, cls)])]
+        cells = [at_cut(q) for q in rankings]
+        # The return's share wherever the check was used (above or below it), untiered and tiered.
+        at_return = sum(post) / n if share.get("used") else 0.5
+        cells += [at_cut(rankings[0], at_return), at_cut(rankings[1], at_return)]
+        print(f"{os.path.basename(path)} {sum(truth) / n:.2f} | {cut_share:.2f} {sum(post) / n:.2f} | {ran:.3f} | "
+              + " ".join(f"{c:.3f}" for c in cells) + f" | {sum(t for t, u in zip(truth, upper) if u)}/{sum(upper)}")
+
+
+def returns_mode(paths):
+    """The return's own two-class mixture on each labels sidecar (label-free: its expert share,
+    its components' separation d', the accuracy it expects of posterior >= 0.5), beside the
+    truth (the share, the return's ranking AUC) that it is meant to predict."""
+    print("labels episodes | share d' expected_accuracy | truth_share return_auc")
+    for path in paths:
+        rows = list(csv.DictReader(open(path)))
+        returns = [float(r["return"]) for r in rows]
+        truth = [r["is_expert"] == "1" for r in rows]
+        post = mixture_posterior([returns])
+        n = len(rows)
+        w = sum(post) / n
+        m1 = sum(p * x for p, x in zip(post, returns)) / max(w * n, 1e-9)
+        m0 = sum((1 - p) * x for p, x in zip(post, returns)) / max((1 - w) * n, 1e-9)
+        v1 = sum(p * (x - m1) ** 2 for p, x in zip(post, returns)) / max(w * n, 1e-9)
+        v0 = sum((1 - p) * (x - m0) ** 2 for p, x in zip(post, returns)) / max((1 - w) * n, 1e-9)
+        d = (m1 - m0) / math.sqrt((v1 + v0) / 2) if v1 + v0 > 0 else 0.0
+        expected = sum(max(p, 1 - p) for p in post) / n
+        pos = [x for x, t in zip(returns, truth) if t]
+        neg = [x for x, t in zip(returns, truth) if not t]
+        auc = sum((a > b) + 0.5 * (a == b) for a in pos for b in neg) / max(len(pos) * len(neg), 1)
+        print(f"{os.path.basename(path)} {n} | {w:.2f} {d:.2f} {expected:.3f} | {sum(truth) / n:.2f} {auc:.3f}")
+
+
 def main():
-    modes = {"prior": prior, "weight": weight, "cut": cut}
+    if len(sys.argv) >= 3 and sys.argv[1] == "returns":
+        return returns_mode(sys.argv[2:])
+    modes = {"prior": prior, "weight": weight, "cut": cut, "tier": tier}
     if len(sys.argv) < 4 or sys.argv[1] not in modes:
         sys.exit(__doc__)
     rows = {int(r["episode"]): r for r in csv.DictReader(open(sys.argv[2]))}
