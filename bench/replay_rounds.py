@@ -182,6 +182,14 @@ def mixture_share(views):
     return sum(post) / len(post)
 
 
+def check_share(share):
+    """The share the run's check cut at before any bound (the trusted rank's peak where there was
+    one), or the top half where the check was not used."""
+    if not share.get("used"):
+        return 0.5
+    return (share.get("trusted") or {}).get("share", share.get("share"))
+
+
 def cut(rows, files):
     print("run truth | check (used) mix ret | ran | top-half check mix ret min(check,mix) min(check,ret) | best (share)")
     for path in files:
@@ -190,7 +198,7 @@ def cut(rows, files):
         truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
         d = r.get("diagnostics") or {}
         share = d.get("share") or {}
-        check = (share.get("trusted") or {}).get("share", share.get("share")) if share.get("used") else 0.5
+        check = check_share(share)
         mix = d["expert_fraction"]
         ret = mixture_share([[float(rows[e["index"]]["return"]) for e in eps]])
         at = lambda s: accuracy([e["fused"] >= 1 - s - 1e-12 for e in eps], truth)
@@ -204,8 +212,9 @@ def cut(rows, files):
 def tier(rows, files):
     """The cut as run (the same share) on other rankings: the fused rank (reproduces the run), the
     fused rank inside the return's two-class tiers (every episode the return's mixture puts on
-    the expert side ahead of every other, the fused rank within each), the return alone, and the
-    fused rank at classifier weights 0.1 and 0.0."""
+    the expert side ahead of every other, the fused rank within each), the return alone and the
+    fused rank at classifier weight 0.1; then, wherever the check was used, the cut at the
+    return's own share on the fused and the tiered rank."""
     print("run truth | cut ret_share | ran | fused tier return w0.1 | at the return's share: fused tier | tier_top tier_size")
     for path in files:
         r = json.load(open(path))
@@ -214,11 +223,8 @@ def tier(rows, files):
         truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
         returns = [float(rows[e["index"]]["return"]) for e in eps]
         share = (r.get("diagnostics") or {}).get("share") or {}
-        cut_share = 0.5
-        if share.get("used"):
-            cut_share = (share.get("trusted") or {}).get("share", share.get("share"))
-            if share.get("return_bound") is not None:
-                cut_share = min(cut_share, share["return_bound"])
+        # The run's cut: the check's share, lowered to the return's where that bound it.
+        cut_share = min(check_share(share), share.get("return_bound") or 1.0)
         post = mixture_posterior([returns])
         upper = [p >= 0.5 for p in post]
 
