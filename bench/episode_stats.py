@@ -1,0 +1,120 @@
+#!/usr/bin/env python3
+"""Label-free per-episode statistics of the outcome and the behaviour, ranked against the labels.
+
+    episode_stats.py STEM [STEM...]
+
+STEM names a dataset and its labels sidecar (`STEM.zarr`, `STEM.labels.csv`, as the datagen
+tool writes them). For each statistic it prints the AUC with which it ranks the expert above
+the rest (0.5 is chance; ties count half), then the same against each weak policy alone: the
+near-expert checkpoint is where a view must beat the return to be worth fusing. Every
+statistic is oriented so that larger should mean "more expert" (a leading minus negates);
+the orientation of the behaviour statistics is a guess that a label-free filter could not
+check, which is why the correlation with the return is printed beside it.
+
+Outcome statistics come from the per-step reward alone (the return's own evidence, reshaped):
+the mean reward of the last 150 steps (the winners' seed rule), of the last quarter, of each
+half, the share of steps above 0.5 / 0.8 / 0.9, the first step above 0.8 (earlier is better),
+the step by which half the return is earned, the maximum, the 90th percentile, the median, the
+minimum over the last 150 steps and its spread. Behaviour statistics come from the actions
+(9 joint torques): the mean |a_t - a_{t-1}| (smoothness), its second difference, the mean
+|a|, the per-joint spread, the smoothness of the first and last 300 steps, and the share of
+steps at the episode's largest |a| (saturation).
+
+Needs numpy, and zarr < 3 with lmdb (the datagen virtual environment has them).
+"""
+
+import csv
+import sys
+import warnings
+
+import numpy as np
+import zarr
+
+warnings.filterwarnings("ignore", category=FutureWarning)
+
+
+def auc(pos, neg):
+    """P(a random positive scores above a random negative), ties counted half."""
+    pos = np.asarray(pos, dtype=float)
+    neg = np.asarray(neg, dtype=float)
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    greater = (pos[:, None] > neg[None, :]).sum()
+    equal = (pos[:, None] == neg[None, :]).sum()
+    return (greater + 0.5 * equal) / (len(pos) * len(neg))
+
+
+def statistics(rewards, actions):
+    """The statistics of one episode, by name, in a fixed order."""
+    n = len(rewards)
+    cum = np.cumsum(rewards)
+    hit = np.nonzero(rewards > 0.8)[0]
+    da = np.diff(actions, axis=0)
+    at_max = np.abs(actions) >= 0.99 * np.abs(actions).max()
+    return {
+        "return": rewards.sum(),
+        "last 150 mean": rewards[-150:].mean(),
+        "last quarter mean": rewards[int(0.75 * n):].mean(),
+        "first half mean": rewards[: n // 2].mean(),
+        "second half mean": rewards[n // 2:].mean(),
+        "share r > 0.5": (rewards > 0.5).mean(),
+        "share r > 0.8": (rewards > 0.8).mean(),
+        "share r > 0.9": (rewards > 0.9).mean(),
+        "-first r > 0.8": -(hit[0] if len(hit) else n) / n,
+        "-half return by": -np.searchsorted(cum, cum[-1] / 2) / n,
+        "max": rewards.max(),
+        "p90": np.percentile(rewards, 90),
+        "median": np.median(rewards),
+        "last 150 min": rewards[-150:].min(),
+        "-last 150 sd": -rewards[-150:].std(),
+        "-|da|": -np.abs(da).mean(),
+        "-|d2a|": -np.abs(np.diff(da, axis=0)).mean(),
+        "-|a|": -np.abs(actions).mean(),
+        "-a sd": -actions.std(axis=0).mean(),
+        "-|da| first 300": -np.abs(da[:300]).mean(),
+        "-|da| last 300": -np.abs(da[-300:]).mean(),
+        "-share at max |a|": -at_max.mean(),
+    }
+
+
+def episodes(path):
+    store = zarr.LMDBStore(path, readonly=True, lock=False)
+    group = zarr.open_group(store, mode="r")
+    rewards = group["rewards"][:]
+    actions = group["actions"][:]
+    start = 0
+    for end in group["episode_ends"][:]:
+        yield statistics(rewards[start : end + 1], actions[start : end + 1])
+        start = end + 1
+
+
+def report(stem):
+    with open(stem + ".labels.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    stats = list(episodes(stem + ".zarr"))
+    if len(stats) != len(rows):
+        sys.exit(f"{stem}: {len(stats)} episodes in the dataset, {len(rows)} in the labels")
+    expert = np.array([r["is_expert"] == "1" for r in rows])
+    policies = sorted({r["policy"] for r, e in zip(rows, expert) if not e})
+    print(f"{stem.rsplit('/', 1)[-1]}: {len(rows)} episodes, {expert.sum()} expert")
+    print(f"  {'statistic':20s}   AUC  corr(return)  " + "  ".join(policies))
+    returns = np.array([s["return"] for s in stats])
+    for name in stats[0]:
+        values = np.array([s[name] for s in stats])
+        corr = np.corrcoef(values, returns)[0, 1] if values.std() > 0 else float("nan")
+        per = [
+            auc(values[expert], values[[r["policy"] == p for r in rows]]) for p in policies
+        ]
+        cells = "  ".join(f"{a:{len(p)}.2f}" for a, p in zip(per, policies))
+        print(f"  {name:20s} {auc(values[expert], values[~expert]):5.3f}  {corr:+12.2f}  {cells}")
+
+
+def main():
+    if len(sys.argv) < 2:
+        sys.exit(__doc__)
+    for stem in sys.argv[1:]:
+        report(stem.removesuffix(".zarr"))
+
+
+if __name__ == "__main__":
+    main()
