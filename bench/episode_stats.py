@@ -30,18 +30,9 @@ import warnings
 import numpy as np
 import zarr
 
+from replay_rounds import auc  # the bench scripts' one ranking AUC (ties count half)
+
 warnings.filterwarnings("ignore", category=FutureWarning)
-
-
-def auc(pos, neg):
-    """P(a random positive scores above a random negative), ties counted half."""
-    pos = np.asarray(pos, dtype=float)
-    neg = np.asarray(neg, dtype=float)
-    if len(pos) == 0 or len(neg) == 0:
-        return float("nan")
-    greater = (pos[:, None] > neg[None, :]).sum()
-    equal = (pos[:, None] == neg[None, :]).sum()
-    return (greater + 0.5 * equal) / (len(pos) * len(neg))
 
 
 def statistics(rewards, actions):
@@ -103,10 +94,11 @@ def report(stem):
         values = np.array([s[name] for s in stats])
         corr = np.corrcoef(values, returns)[0, 1] if values.std() > 0 else float("nan")
         per = [
-            auc(values[expert], values[[r["policy"] == p for r in rows]]) for p in policies
+            auc(list(values[expert]), [v for v, r in zip(values, rows) if r["policy"] == p])
+            for p in policies
         ]
         cells = "  ".join(f"{a:{len(p)}.2f}" for a, p in zip(per, policies))
-        print(f"  {name:20s} {auc(values[expert], values[~expert]):5.3f}  {corr:+12.2f}  {cells}")
+        print(f"  {name:20s} {auc(list(values[expert]), list(values[~expert])):5.3f}  {corr:+12.2f}  {cells}")
 
 
 def main():

@@ -91,6 +91,14 @@ def quantiles(values):
     return [(round(n / (1 + math.exp(-z)) - 0.5) + 0.5) / n for z in rank_scores(values)]
 
 
+def auc(pos, neg):
+    """P(a random positive scores above a random negative), ties counted half (nan if a side is
+    empty): the ranking AUC the bench scripts report."""
+    if not pos or not neg:
+        return float("nan")
+    return sum((a > b) + 0.5 * (a == b) for a in pos for b in neg) / (len(pos) * len(neg))
+
+
 def accuracy(selected, truth):
     return sum(s == t for s, t in zip(selected, truth)) / len(truth)
 
@@ -265,8 +273,7 @@ def returns_mode(paths):
         expected = sum(max(p, 1 - p) for p in post) / n
         pos = [x for x, t in zip(returns, truth) if t]
         neg = [x for x, t in zip(returns, truth) if not t]
-        auc = sum((a > b) + 0.5 * (a == b) for a in pos for b in neg) / max(len(pos) * len(neg), 1)
-        print(f"{os.path.basename(path)} {n} | {w:.2f} {d:.2f} {expected:.3f} | {sum(truth) / n:.2f} {auc:.3f}")
+        print(f"{os.path.basename(path)} {n} | {w:.2f} {d:.2f} {expected:.3f} | {sum(truth) / n:.2f} {auc(pos, neg):.3f}")
 
 
 def main():
