@@ -48,6 +48,10 @@ pub const REVIEW_QUEUE_RULE: &str = "closest to the cut your labels imply on the
      (moved by every answer; theta_conf before the first) in units of its uncertainty: \
      |score - cut| / (uncertainty + 0.01), smallest first; unreviewed episodes only";
 
+/// Every this many asks [`with_disagreement_asks`] asks the episode whose two views disagree
+/// most instead of the next one at the cut.
+pub const DISAGREEMENT_EVERY: usize = 5;
+
 /// The uncertainty floor of [`review_queue`]: keeps an episode that one classifier scored
 /// (uncertainty 0) from ranking by its distance alone at a scale of its own.
 const QUEUE_UNCERTAINTY_FLOOR: f64 = 0.01;
@@ -80,6 +84,43 @@ pub fn review_queue(
         .collect();
     queue.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     queue.into_iter().map(|(_, e)| e).collect()
+}
+
+/// `queue` (the episodes [`review_queue`] would ask, in its order) with every
+/// [`DISAGREEMENT_EVERY`]-th ask, counted over the whole review (`n_asked` asks were made
+/// before this queue's first), taken instead by the queued episode of the largest
+/// `disagreement` ([`crate::filter::view_disagreement`]; ties by index, non-finite values
+/// last). The cut's neighbourhood is where the threshold is in doubt; an episode far from the
+/// cut that the return and the classifier place at opposite ends is where the rank itself may
+/// be wrong with confidence, and no answer near the cut ever reaches it. Measured against the
+/// queue alone (`sift bench review --order disagree`) and not the app's queue: such a label,
+/// seen by a classifier that did not learn it, lands far from the cut on the wrong side and
+/// pulls the labels' threshold after it (docs/RESULTS.md).
+pub fn with_disagreement_asks(queue: &[usize], disagreement: &[f64], n_asked: usize) -> Vec<usize> {
+    let of = |e: usize| {
+        disagreement
+            .get(e)
+            .copied()
+            .filter(|d| d.is_finite())
+            .unwrap_or(f64::NEG_INFINITY)
+    };
+    let mut by_disagreement = queue.to_vec();
+    by_disagreement.sort_by(|&a, &b| of(b).total_cmp(&of(a)).then(a.cmp(&b)));
+    let mut taken = vec![false; queue.iter().max().map_or(0, |&m| m + 1)];
+    let (mut at_cut, mut apart) = (queue.iter(), by_disagreement.iter());
+    let mut out = Vec::with_capacity(queue.len());
+    for ask in n_asked + 1..=n_asked + queue.len() {
+        let source = if ask % DISAGREEMENT_EVERY == 0 {
+            &mut apart
+        } else {
+            &mut at_cut
+        };
+        if let Some(&e) = source.find(|&&e| !taken[e]) {
+            taken[e] = true;
+            out.push(e);
+        }
+    }
+    out
 }
 
 /// Where the review queue centres: on a fused rank with labels, the threshold they imply
@@ -588,6 +629,28 @@ mod tests {
         assert_eq!(queue, [2, 4, 1, 0, 3]);
         // Without spreads, by the distance alone.
         assert_eq!(review_queue(&score, None, 0.5, &reviewed), [1, 2, 4, 0, 3]);
+    }
+
+    #[test]
+    fn every_fifth_ask_goes_to_the_views_widest_disagreement() {
+        let queue: Vec<usize> = (0..12).collect();
+        // Episode 11 disagrees most, then 10, then 0; 7 has no finite value.
+        let mut apart = vec![0.1; 12];
+        apart[11] = 3.0;
+        apart[10] = 2.0;
+        apart[0] = 1.0;
+        apart[7] = f64::NAN;
+        let mixed = with_disagreement_asks(&queue, &apart, 0);
+        assert_eq!(mixed, [0, 1, 2, 3, 11, 4, 5, 6, 7, 10, 8, 9]);
+        // The count runs over the whole review: after three asks the second is a disagreement
+        // ask; one taken already at the cut is not asked twice.
+        let later = with_disagreement_asks(&queue, &apart, 3);
+        assert_eq!(later, [0, 11, 1, 2, 3, 4, 10, 5, 6, 7, 8, 9]);
+        let top = with_disagreement_asks(&[11, 3, 10, 4, 5], &apart, 0);
+        assert_eq!(top, [11, 3, 10, 4, 5]);
+        // Nothing queued, nothing asked; a short disagreement slice counts as no evidence.
+        assert!(with_disagreement_asks(&[], &apart, 4).is_empty());
+        assert_eq!(with_disagreement_asks(&[2, 1], &[], 4), [1, 2]);
     }
 
     #[test]

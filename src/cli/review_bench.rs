@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use sift::dataset::review::Review;
 use sift::filter::{self, ReviewLabels};
-use sift::selection::{Confusion, Overrides, review_centre, review_queue};
+use sift::selection::{Confusion, Overrides, review_centre, review_queue, with_disagreement_asks};
 use sift::workspace::{FilterOptions, OpenRequest, ResultChoice, ReviewChoice, Workspace};
 
 use super::common::DatasetArgs;
@@ -27,6 +27,9 @@ pub enum OrderArg {
     /// The review queue (the app's): closest to the cut the labels so far imply, moved by every
     /// answer, in units of uncertainty.
     Queue,
+    /// The queue with every fifth ask instead the episode whose return and classifier ranks
+    /// disagree most (`sift::selection::with_disagreement_asks`; measured, not the app's).
+    Disagree,
     /// A seeded random order of the unreviewed episodes (the control).
     Random,
 }
@@ -158,9 +161,10 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
             .map(|e| e.statistic(result.statistic))
             .collect();
         let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
+        let disagreement = result.view_disagreement(&ws.returns);
         for _ in 0..ask {
             let next = match args.order {
-                OrderArg::Queue => {
+                OrderArg::Queue | OrderArg::Disagree => {
                     // The analyst answers one at a time: the queue's centre moves with each.
                     let centre = review_centre(
                         &score,
@@ -169,9 +173,15 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
                         result.theta_conf,
                         result.labels_prior(),
                     );
-                    review_queue(&score, Some(&uncertainty), centre, &reviewed)
-                        .first()
-                        .copied()
+                    let queue = review_queue(&score, Some(&uncertainty), centre, &reviewed);
+                    match (&disagreement, args.order) {
+                        (Some(apart), OrderArg::Disagree) => {
+                            with_disagreement_asks(&queue, apart, reviewed.len())
+                                .first()
+                                .copied()
+                        }
+                        _ => queue.first().copied(),
+                    }
                 }
                 OrderArg::Random => random_order
                     .iter()

@@ -25,4 +25,5 @@ pub use config::{
 pub use run::{
     Diagnostics, EpisodeScore, FilterOutcome, FilterResult, Progress, ReviewLabels, ReviewRecord,
     SelectionEntry, TurnSummary, adaptive_threshold, run, run_reviewed, top_fraction,
+    view_disagreement,
 };

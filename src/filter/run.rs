@@ -210,6 +210,14 @@ impl FilterResult {
             sd,
         })
     }
+
+    /// [`view_disagreement`] of this result's episodes, for the review queue's disagreement
+    /// asks: `None` where it did not select by the fused rank (there is no second view) or
+    /// `returns` is not one per episode.
+    pub fn view_disagreement(&self, returns: &[f64]) -> Option<Vec<f64>> {
+        (self.statistic == Statistic::Fused && returns.len() == self.episodes.len())
+            .then(|| view_disagreement(returns, &self.episodes))
+    }
 }
 
 /// A run's label-free account of itself, from the mixture fit of the last turn
@@ -896,6 +904,21 @@ fn classifier_view(scores: &[EpisodeScore]) -> Vec<f64> {
         .iter()
         .zip(rank_scores(&min))
         .map(|(a, b)| (a + b) / 2.0)
+        .collect()
+}
+
+/// How far apart the return's rank and the classifier's rank put each episode: the absolute
+/// difference of the two rank scores the fused rank weighs ([`rank_scores`] of the returns and
+/// the classifier's view: the mean of the rank scores of its mean p and min p). Where one view
+/// carries the fused rank, an episode the other view places at the opposite end is a confident
+/// selection that half the evidence contradicts: an error the cut's neighbourhood never asks
+/// about (a failed expert episode at the bottom of the return, a near-expert checkpoint's
+/// success at its top). `returns` and `scores` are per episode, in the same order.
+pub fn view_disagreement(returns: &[f64], scores: &[EpisodeScore]) -> Vec<f64> {
+    rank_scores(returns)
+        .iter()
+        .zip(classifier_view(scores))
+        .map(|(r, c)| (r - c).abs())
         .collect()
 }
 
@@ -1772,6 +1795,38 @@ mod tests {
     use crate::dataset::{Episode, Layout, LayoutKind, Origin, Task};
     use crate::filter::share::REFINE_STEP;
     use crate::filter::{EpochSize, NegativeMix, SeedRule, TrustedClassifier};
+
+    #[test]
+    fn the_views_disagree_most_where_they_rank_an_episode_at_opposite_ends() {
+        let score = |index: usize, p: f64| EpisodeScore {
+            index,
+            confidence: p,
+            min: p / 2.0,
+            p10: p / 2.0,
+            fused: None,
+            uncertainty: 0.0,
+            selected: false,
+            reviewed: false,
+        };
+        // Episode 3 has the highest return and the lowest p; 1 is mid-rank in both.
+        let returns = [1.0, 5.0, 3.0, 9.0, 7.0];
+        let scores: Vec<EpisodeScore> = [0.2, 0.5, 0.4, 0.1, 0.9]
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| score(i, p))
+            .collect();
+        let d = view_disagreement(&returns, &scores);
+        assert_eq!(d.len(), 5);
+        let widest = (0..5).max_by(|&a, &b| d[a].total_cmp(&d[b])).unwrap();
+        assert_eq!(widest, 3, "{d:?}");
+        assert!(d.iter().all(|v| v.is_finite() && *v >= 0.0));
+        // The same rank in both views: no disagreement.
+        let agreed = view_disagreement(
+            &[0.1, 0.2, 0.3],
+            &[score(0, 0.1), score(1, 0.2), score(2, 0.3)],
+        );
+        assert!(agreed.iter().all(|v| v.abs() < 1e-12), "{agreed:?}");
+    }
 
     /// 40 episodes of 60 steps: experts (every third episode, and high return) act as a fixed
     /// function of the state; the others act at random.
