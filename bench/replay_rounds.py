@@ -8,6 +8,9 @@ enough to recompute the two choices the filter makes last:
   prior DIR...    the labels' threshold (fusion::posterior_threshold) under other prior shapes:
                   the normal's sd, and a broad Beta(2, 2) mixed in with weight b, for each round
                   whose labels started from the share check's cut. Column 1 reproduces the run.
+  outlier DIR...  the labels' threshold with a likelihood that lets a label be on the wrong
+                  side with probability eps whatever its distance from the cut (eps 0: the
+                  run's logistic; the column reproduces the run).
   weight DIR...   the top half of the fused rank (round 0, no labels) at other classifier
                   weights (fusion::weighted_fused_quantiles on classifier_view's ranks); a
                   lift study: the 0.25 column reproduces the run where 0.25 is its weight.
@@ -29,6 +32,7 @@ prior replay's first column must equal the recorded threshold, the weight replay
 the recorded fused ranks (it prints how many match). Usage:
 
   bench/replay_rounds.py prior  LABELS.csv DIR [DIR...]
+  bench/replay_rounds.py outlier LABELS.csv DIR [DIR...]
   bench/replay_rounds.py weight LABELS.csv DIR [DIR...]
   bench/replay_rounds.py cut    LABELS.csv RESULT.json [RESULT.json...]
   bench/replay_rounds.py tier   LABELS.csv RESULT.json [RESULT.json...]
@@ -45,9 +49,10 @@ SOFTNESS = 0.1  # fusion::THRESHOLD_SOFTNESS
 GRID = 400  # fusion::THRESHOLD_GRID
 PRIORS = [(0.1, 0.0), (0.1, 0.1), (0.1, 0.2), (0.1, 0.3), (0.1, 0.5), (0.15, 0.0), (0.2, 0.0)]
 WEIGHTS = [0.0, 0.1, 0.15, 0.2, 0.25, 0.3, 0.5]
+OUTLIERS = [0.0, 0.02, 0.05, 0.1, 0.2]  # outlier mode: a label's chance of being on the wrong side
 
 
-def posterior_mean(ranks, centre, sd, broad):
+def posterior_mean(ranks, centre, sd, broad, outlier=0.0):
     grid = [(k + 0.5) / GRID for k in range(GRID)]
     beta = [t * (1 - t) for t in grid]
     if centre is None:
@@ -63,7 +68,11 @@ def posterior_mean(ranks, centre, sd, broad):
         for q, expert in ranks:
             z = (q - t) / SOFTNESS
             z = z if expert else -z
-            lp += -math.log1p(math.exp(-abs(z))) + min(z, 0.0)
+            if outlier == 0.0:
+                lp += -math.log1p(math.exp(-abs(z))) + min(z, 0.0)
+            else:
+                # A label on the wrong side with probability `outlier` whatever its distance.
+                lp += math.log(outlier + (1 - 2 * outlier) / (1 + math.exp(-z)))
         post.append(lp)
     peak = max(post)
     w = [math.exp(l - peak) for l in post]
@@ -123,6 +132,26 @@ def prior(rows, dirs):
                 cells.append(f"{theta:.3f}:{accuracy(sel, truth):.3f}")
             check = f"{p['theta']:.2f}" if p else "none"
             print(f"{d} {os.path.basename(path)} {len(ranks)} {check} (ran {cal['theta']:.3f}) | " + " ".join(cells))
+
+
+def outlier(rows, dirs):
+    print("run round labels | " + " ".join(f"eps{e}" for e in OUTLIERS))
+    for d in dirs:
+        for path in sorted(glob.glob(os.path.join(d, "round-*.json"))):
+            r = json.load(open(path))
+            cal = (r.get("review") or {}).get("calibration")
+            if not cal:
+                continue
+            eps = r["episodes"]
+            truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
+            ranks = [(e["fused"], t) for e, t in zip(eps, truth) if e.get("reviewed")]
+            p = cal.get("prior")
+            cells = []
+            for o in OUTLIERS:
+                theta = posterior_mean(ranks, p["theta"] if p else None, p["sd"] if p else None, 0.0, o)
+                sel = [t if e.get("reviewed") else e["fused"] >= theta for e, t in zip(eps, truth)]
+                cells.append(f"{theta:.3f}:{accuracy(sel, truth):.3f}")
+            print(f"{d} {os.path.basename(path)} {len(ranks)} (ran {cal['theta']:.3f}) | " + " ".join(cells))
 
 
 def weight(rows, dirs):
@@ -279,7 +308,7 @@ def returns_mode(paths):
 def main():
     if len(sys.argv) >= 3 and sys.argv[1] == "returns":
         return returns_mode(sys.argv[2:])
-    modes = {"prior": prior, "weight": weight, "cut": cut, "tier": tier}
+    modes = {"prior": prior, "outlier": outlier, "weight": weight, "cut": cut, "tier": tier}
     if len(sys.argv) < 4 or sys.argv[1] not in modes:
         sys.exit(__doc__)
     rows = {int(r["episode"]): r for r in csv.DictReader(open(sys.argv[2]))}
