@@ -112,8 +112,9 @@ def accuracy(selected, truth):
     return sum(s == t for s, t in zip(selected, truth)) / len(truth)
 
 
-def prior(rows, dirs):
-    print("run round labels check_theta | " + " ".join(f"sd{sd}/b{b}" for sd, b in PRIORS) + " | Beta(2,2)")
+def labelled_rounds(rows, dirs):
+    """Each labelled round of the runs in `dirs`: (path, episodes, truth, reviewed ranks,
+    calibration)."""
     for d in dirs:
         for path in sorted(glob.glob(os.path.join(d, "round-*.json"))):
             r = json.load(open(path))
@@ -123,35 +124,34 @@ def prior(rows, dirs):
             eps = r["episodes"]
             truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
             ranks = [(e["fused"], t) for e, t in zip(eps, truth) if e.get("reviewed")]
-            p = cal.get("prior")
-            cells = []
-            for sd, b in PRIORS + [(None, None)]:
-                centre = p["theta"] if (p and sd is not None) else None
-                theta = posterior_mean(ranks, centre, sd, b)
-                sel = [t if e.get("reviewed") else e["fused"] >= theta for e, t in zip(eps, truth)]
-                cells.append(f"{theta:.3f}:{accuracy(sel, truth):.3f}")
-            check = f"{p['theta']:.2f}" if p else "none"
-            print(f"{d} {os.path.basename(path)} {len(ranks)} {check} (ran {cal['theta']:.3f}) | " + " ".join(cells))
+            yield path, eps, truth, ranks, cal
+
+
+def cell(eps, truth, theta):
+    """The threshold and the accuracy of its selection (reviewed episodes select themselves)."""
+    sel = [t if e.get("reviewed") else e["fused"] >= theta for e, t in zip(eps, truth)]
+    return f"{theta:.3f}:{accuracy(sel, truth):.3f}"
+
+
+def prior(rows, dirs):
+    print("run round labels check_theta | " + " ".join(f"sd{sd}/b{b}" for sd, b in PRIORS) + " | Beta(2,2)")
+    for path, eps, truth, ranks, cal in labelled_rounds(rows, dirs):
+        p = cal.get("prior")
+        cells = []
+        for sd, b in PRIORS + [(None, None)]:
+            centre = p["theta"] if (p and sd is not None) else None
+            cells.append(cell(eps, truth, posterior_mean(ranks, centre, sd, b)))
+        check = f"{p['theta']:.2f}" if p else "none"
+        print(f"{path} {len(ranks)} {check} (ran {cal['theta']:.3f}) | " + " ".join(cells))
 
 
 def outlier(rows, dirs):
     print("run round labels | " + " ".join(f"eps{e}" for e in OUTLIERS))
-    for d in dirs:
-        for path in sorted(glob.glob(os.path.join(d, "round-*.json"))):
-            r = json.load(open(path))
-            cal = (r.get("review") or {}).get("calibration")
-            if not cal:
-                continue
-            eps = r["episodes"]
-            truth = [rows[e["index"]]["is_expert"] == "1" for e in eps]
-            ranks = [(e["fused"], t) for e, t in zip(eps, truth) if e.get("reviewed")]
-            p = cal.get("prior")
-            cells = []
-            for o in OUTLIERS:
-                theta = posterior_mean(ranks, p["theta"] if p else None, p["sd"] if p else None, 0.0, o)
-                sel = [t if e.get("reviewed") else e["fused"] >= theta for e, t in zip(eps, truth)]
-                cells.append(f"{theta:.3f}:{accuracy(sel, truth):.3f}")
-            print(f"{d} {os.path.basename(path)} {len(ranks)} (ran {cal['theta']:.3f}) | " + " ".join(cells))
+    for path, eps, truth, ranks, cal in labelled_rounds(rows, dirs):
+        p = cal.get("prior")
+        centre, sd = (p["theta"], p["sd"]) if p else (None, None)
+        cells = [cell(eps, truth, posterior_mean(ranks, centre, sd, 0.0, o)) for o in OUTLIERS]
+        print(f"{path} {len(ranks)} (ran {cal['theta']:.3f}) | " + " ".join(cells))
 
 
 def weight(rows, dirs):
