@@ -11,6 +11,8 @@ enough to recompute the two choices the filter makes last:
   outlier DIR...  the labels' threshold with a likelihood that lets a label be on the wrong
                   side with probability eps whatever its distance from the cut (eps 0: the
                   run's logistic; the column reproduces the run).
+  frozen DIR...   the labels' threshold with its prior centred on the unlabelled run's cut
+                  (round-0.json's theta_conf) instead of the labelled run's own share check.
   weight DIR...   the top half of the fused rank (round 0, no labels) at other classifier
                   weights (fusion::weighted_fused_quantiles on classifier_view's ranks); a
                   lift study: the 0.25 column reproduces the run where 0.25 is its weight.
@@ -33,6 +35,7 @@ the recorded fused ranks (it prints how many match). Usage:
 
   bench/replay_rounds.py prior  LABELS.csv DIR [DIR...]
   bench/replay_rounds.py outlier LABELS.csv DIR [DIR...]
+  bench/replay_rounds.py frozen LABELS.csv DIR [DIR...]
   bench/replay_rounds.py weight LABELS.csv DIR [DIR...]
   bench/replay_rounds.py cut    LABELS.csv RESULT.json [RESULT.json...]
   bench/replay_rounds.py tier   LABELS.csv RESULT.json [RESULT.json...]
@@ -152,6 +155,15 @@ def outlier(rows, dirs):
         centre, sd = (p["theta"], p["sd"]) if p else (None, None)
         cells = [cell(eps, truth, posterior_mean(ranks, centre, sd, 0.0, o)) for o in OUTLIERS]
         print(f"{path} {len(ranks)} (ran {cal['theta']:.3f}) | " + " ".join(cells))
+
+
+def frozen(rows, dirs):
+    print("run round labels | ran | the unlabelled run's cut as the prior's centre (sd 0.1)")
+    for path, eps, truth, ranks, cal in labelled_rounds(rows, dirs):
+        r0 = json.load(open(os.path.join(os.path.dirname(path), "round-0.json")))
+        p = cal.get("prior")
+        theta = posterior_mean(ranks, r0["theta_conf"], p["sd"] if p else 0.1, 0.0)
+        print(f"{path} {len(ranks)} | {cell(eps, truth, cal['theta'])} | {cell(eps, truth, theta)}")
 
 
 def weight(rows, dirs):
@@ -308,7 +320,7 @@ def returns_mode(paths):
 def main():
     if len(sys.argv) >= 3 and sys.argv[1] == "returns":
         return returns_mode(sys.argv[2:])
-    modes = {"prior": prior, "outlier": outlier, "weight": weight, "cut": cut, "tier": tier}
+    modes = {"prior": prior, "outlier": outlier, "frozen": frozen, "weight": weight, "cut": cut, "tier": tier}
     if len(sys.argv) < 4 or sys.argv[1] not in modes:
         sys.exit(__doc__)
     rows = {int(r["episode"]): r for r in csv.DictReader(open(sys.argv[2]))}
