@@ -161,7 +161,16 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
             .map(|e| e.statistic(result.statistic))
             .collect();
         let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
-        let disagreement = result.view_disagreement(&ws.returns);
+        // Only the disagreement order asks by it; without a fused rank there is no second view
+        // to disagree with, and the order falls back to the queue alone (said once a round).
+        let disagreement = (args.order == OrderArg::Disagree)
+            .then(|| result.view_disagreement(&ws.returns))
+            .flatten();
+        if args.order == OrderArg::Disagree && disagreement.is_none() {
+            eprintln!(
+                "round {round}: no fused rank to measure disagreement on; asking by the queue alone"
+            );
+        }
         for _ in 0..ask {
             let next = match args.order {
                 OrderArg::Queue | OrderArg::Disagree => {
@@ -174,13 +183,11 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
                         result.labels_prior(),
                     );
                     let queue = review_queue(&score, Some(&uncertainty), centre, &reviewed);
-                    match (&disagreement, args.order) {
-                        (Some(apart), OrderArg::Disagree) => {
-                            with_disagreement_asks(&queue, apart, reviewed.len())
-                                .first()
-                                .copied()
-                        }
-                        _ => queue.first().copied(),
+                    match &disagreement {
+                        Some(apart) => with_disagreement_asks(&queue, apart, reviewed.len())
+                            .first()
+                            .copied(),
+                        None => queue.first().copied(),
                     }
                 }
                 OrderArg::Random => random_order
