@@ -8,6 +8,7 @@
 #
 #   bench/review_curves.sh DIR
 #   BUDGET=20 PER_ROUND=5 ORDERS="queue random" SEEDS="0 1 2" bench/review_curves.sh DIR
+#   SIFT_REVIEW_FLAGS="--epochs 1 --max-turns 2" bench/review_curves.sh DIR   # a cheaper filter
 #
 # Per-round JSON lines go to a temporary folder that is removed at the end; progress to stderr.
 set -euo pipefail
@@ -18,6 +19,7 @@ seeds="${SEEDS:-0 1 2}"
 orders="${ORDERS:-queue random}"
 budget="${BUDGET:-10}"
 per_round="${PER_ROUND:-5}"
+flags="${SIFT_REVIEW_FLAGS:-}"
 [ -x "$sift" ] || { echo "review_curves: no sift binary at $sift (cargo build --release)" >&2; exit 2; }
 work="$(mktemp -d "${TMPDIR:-/tmp}/sift-review-curves.XXXXXX")"
 trap 'rm -rf "$work"' EXIT
@@ -37,7 +39,7 @@ for data in "$dir"/*; do
     for seed in $seeds; do
       echo "review_curves: $name, $order order, seed $seed" >&2
       "$sift" bench review "$data" --labels "$stem.labels.csv" --budget "$budget" \
-        --per-round "$per_round" --order "$order" --seed "$seed" >> "$lines" 2> "$work/err" ||
+        --per-round "$per_round" --order "$order" --seed "$seed" $flags >> "$lines" 2> "$work/err" ||
         { echo "review_curves: sift bench review failed on $data:" >&2; cat "$work/err" >&2; exit 1; }
     done
     # One JSON object a line with fixed keys: pull the numbers out with sed, then aggregate.

@@ -742,6 +742,11 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
         "random",
         "--results",
         results.to_str().unwrap(),
+        // The output's format is what is tested: a short schedule keeps the three runs cheap.
+        "--epochs",
+        "1",
+        "--max-turns",
+        "2",
     ]);
     let stdout = String::from_utf8(run.stdout).unwrap();
     let rounds: Vec<serde_json::Value> = stdout
@@ -826,6 +831,7 @@ fn the_review_curves_print_one_row_per_dataset_order_and_label_count() {
         .env("ORDERS", "queue")
         .env("BUDGET", "2")
         .env("PER_ROUND", "1")
+        .env("SIFT_REVIEW_FLAGS", "--epochs 1 --max-turns 2")
         .output()
         .unwrap();
     let stdout = String::from_utf8(run.stdout).unwrap();

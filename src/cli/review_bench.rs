@@ -57,6 +57,13 @@ pub struct ReviewBenchArgs {
     /// The recipe the filter runs.
     #[arg(long, value_enum, default_value = "robust")]
     recipe: RecipeArg,
+    /// Epochs per turn of every round's filter (default: the recipe's): a cheaper schedule,
+    /// to try the bench itself; the measurements in docs/RESULTS.md use the recipe's.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Maximum number of turns of every round's filter (default: the recipe's).
+    #[arg(long)]
+    max_turns: Option<usize>,
     /// Also write each round's result to `DIR/round-N.json` (with its per-step sidecar) and
     /// the labels it was filtered with to `DIR/round-N.review.csv`, to open a round in the app
     /// (`sift view DATASET --result DIR/round-1.json --review DIR/round-1.review.csv`) or look
@@ -100,6 +107,8 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
     let options = FilterOptions {
         recipe: args.recipe.into(),
         seed: Some(args.seed),
+        epochs: args.epochs,
+        max_turns: args.max_turns,
         ..FilterOptions::default()
     };
     let config = options.config(ws.task())?;
