@@ -431,6 +431,12 @@ pub struct FilterConfig {
     /// existed: no.
     #[serde(default)]
     pub bound_share_by_return: bool,
+    /// Where the share check's fit separates well enough but lies beyond its candidates' range,
+    /// use it with the cut at the nearest candidate instead of keeping the top half
+    /// ([`crate::filter::share::ShareEstimate::use_beyond_candidates`]). Files written before
+    /// it existed: no.
+    #[serde(default)]
+    pub share_beyond_candidates: bool,
     /// With review labels and `estimate_share`, run the same share check as without them and
     /// start the labels' threshold from its cut: a normal prior of this sd (in fused quantile)
     /// around it ([`crate::filter::fusion::ThresholdPrior`]), so a few labels refine the
@@ -487,6 +493,7 @@ impl FilterConfig {
             trusted_classifier: None,
             estimate_share: false,
             bound_share_by_return: false,
+            share_beyond_candidates: false,
             labels_prior_sd: None,
             seed: 0,
             precision: Precision::Bf16,

@@ -976,6 +976,9 @@ fn check_share(
         cancel,
         progress,
     )?);
+    if config.share_beyond_candidates {
+        estimate.use_beyond_candidates();
+    }
     // Classifiers that learn the fused rank's own split that well are per-step evidence worth
     // more than the recipe's weight gives it; the share stays the one measured, the ranks it
     // cuts are re-made.

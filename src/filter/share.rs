@@ -88,6 +88,11 @@ pub struct ShareEstimate {
     /// existed: no.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub trust_withheld: bool,
+    /// Whether the fit lay beyond the candidates' range at a separation that places it, and
+    /// the run used it with the cut at the nearest candidate
+    /// ([`ShareEstimate::use_beyond_candidates`]). Files written before it existed: no.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub beyond_candidates: bool,
     /// The measured points the fit is of.
     pub curve: Vec<SharePoint>,
     /// The check measured again on the trusted rank, where the config asks for it
@@ -113,9 +118,35 @@ pub struct TrustedShare {
 }
 
 impl ShareEstimate {
-    /// The share the check measured for the cut: the trusted rank's peak, else the fit.
+    /// The share the check measured for the cut: the trusted rank's peak, else the fit (at
+    /// the nearest candidate where it lies beyond them).
     pub fn measured_share(&self) -> f64 {
-        self.trusted.as_ref().map_or(self.share, |t| t.share)
+        let (lo, hi) = candidate_range();
+        let fit = if self.beyond_candidates {
+            self.share.clamp(lo, hi)
+        } else {
+            self.share
+        };
+        self.trusted.as_ref().map_or(fit, |t| t.share)
+    }
+
+    /// Uses a fit that separates well enough but lies beyond the candidates' range, with the
+    /// cut at the nearest candidate ([`crate::filter::FilterConfig::share_beyond_candidates`]).
+    /// Such a fit says the curve only falls (or only rises) over the candidates: the
+    /// learnable split lies at the range's end or past it, and the top half is the reading of
+    /// the data furthest from that (push-hold-5, a push set two fifths expert rolled out
+    /// again: fits of 0.14 and 0.09 at separation 0.97 kept the top half, at or below the
+    /// return's top 10 %; docs/RESULTS.md). The trusted check, where it runs, then measures
+    /// the share again on its own rank. A fit that separates too little stays unused.
+    pub fn use_beyond_candidates(&mut self) {
+        if !self.used
+            && !self.curve.is_empty()
+            && self.separation >= MIN_SEPARATION
+            && !within_candidates(self.share)
+        {
+            self.used = true;
+            self.beyond_candidates = true;
+        }
     }
 
     /// The share the run cut at where it used the check: the measured share, or the return's
@@ -173,11 +204,16 @@ pub fn shape(s: f64, pi: f64) -> f64 {
 /// some candidate split is the share's and the curve can place the cut: one half of
 /// [`fit_share`]'s rule for using the estimate (the separation is the other).
 pub fn within_candidates(share: f64) -> bool {
-    let (lo, hi) = (
+    let (lo, hi) = candidate_range();
+    (lo - GRID_STEP / 2.0..=hi + GRID_STEP / 2.0).contains(&share)
+}
+
+/// The first and last candidate shares.
+fn candidate_range() -> (f64, f64) {
+    (
         CANDIDATE_SHARES[0],
         CANDIDATE_SHARES[CANDIDATE_SHARES.len() - 1],
-    );
-    (lo - GRID_STEP / 2.0..=hi + GRID_STEP / 2.0).contains(&share)
+    )
 }
 
 /// Least-squares fit of `pi` (on a grid of 0.01 in [0.05, 0.95]) and `A` (in [0.5, 1]) to
@@ -211,10 +247,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         }
     }
     let (_, share, a) = best.unwrap_or((0.0, 0.5, 0.0));
-    let (lo, hi) = (
-        CANDIDATE_SHARES[0],
-        CANDIDATE_SHARES[CANDIDATE_SHARES.len() - 1],
-    );
+    let (lo, hi) = candidate_range();
     // The model's AUC at its best split inside the candidates' range: A itself where the
     // share lies inside, less where it lies beyond (a curve that only falls fits a share
     // below the first candidate with any A: what it shows is the AUC at that candidate).
@@ -226,6 +259,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         used,
         classifier_weight: None,
         trust_withheld: false,
+        beyond_candidates: false,
         curve: points.to_vec(),
         trusted: None,
         return_bound: None,
@@ -278,6 +312,43 @@ mod tests {
         let weak = measured([0.379, 0.469, 0.622, 0.547, 0.542, 0.598, 0.543]);
         let fit = fit_share(&weak);
         assert!(!fit.used && fit.separation < MIN_SEPARATION, "{fit:?}");
+        assert!(!fit_share(&[]).used);
+    }
+
+    #[test]
+    fn a_fit_beyond_the_candidates_is_cut_at_the_nearest_where_it_separates() {
+        // A curve that falls from the first candidate at a high separation (as push-hold-5's
+        // seed 1: 0.96 at the top 20 %, a fit of 0.19 or less): the top half without the rule,
+        // the first candidate with it.
+        let falling = curve(0.12, 0.97, &[]);
+        let mut fit = fit_share(&falling);
+        assert!(!fit.used && !within_candidates(fit.share), "{fit:?}");
+        assert!(fit.separation >= MIN_SEPARATION, "{fit:?}");
+        fit.use_beyond_candidates();
+        assert!(fit.used && fit.beyond_candidates, "{fit:?}");
+        assert_eq!(fit.measured_share(), CANDIDATE_SHARES[0]);
+        assert_eq!(fit.cut_share(), CANDIDATE_SHARES[0]);
+        // The same above the range.
+        let mut rising = fit_share(&curve(0.9, 0.95, &[]));
+        rising.use_beyond_candidates();
+        assert!(rising.used, "{rising:?}");
+        assert_eq!(rising.measured_share(), CANDIDATE_SHARES[6]);
+        // The trusted check's peak, where it ran, still sets the cut.
+        fit.trusted = Some(TrustedShare {
+            share: 0.35,
+            curve: Vec::new(),
+        });
+        assert_eq!(fit.cut_share(), 0.35);
+        // lift-dev-3q's curve fits beyond the range at a separation too low to place it:
+        // the rule leaves it unused.
+        let mut lift = fit_share(&measured([0.617, 0.607, 0.541, 0.553, 0.687, 0.396, 0.397]));
+        lift.use_beyond_candidates();
+        assert!(!lift.used && !lift.beyond_candidates, "{lift:?}");
+        // A fit inside the range is not touched.
+        let inside = fit_share(&curve(0.4, 0.9, &[]));
+        let mut again = inside.clone();
+        again.use_beyond_candidates();
+        assert_eq!(again, inside);
         assert!(!fit_share(&[]).used);
     }
 

@@ -563,10 +563,31 @@ pub fn short_decimal(x: f64, places: usize) -> String {
 pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
     // Set only where the check was used (`ShareEstimate::bound_by_return`).
     let bounded = share.return_bound;
+    let candidates = &crate::filter::share::CANDIDATE_SHARES;
+    let (lo, hi) = (candidates[0], candidates[candidates.len() - 1]);
+    // Where the fit lay beyond the candidates and the run cut at the nearest one.
+    let beyond = share.beyond_candidates.then(|| {
+        format!(
+            ", {} the {}-{} the check measures",
+            if share.share < lo { "below" } else { "above" },
+            short_decimal(lo, 2),
+            short_decimal(hi, 2),
+        )
+    });
     let mut sentence = if share.used && (share.trusted.is_some() || bounded.is_some()) {
         format!(
             "classifiers trained on splits of the fused rank fit the expert share {} \
-             (separation {})",
+             (separation {}){}",
+            short_decimal(share.share, 2),
+            short_decimal(share.separation, 2),
+            beyond.unwrap_or_default(),
+        )
+    } else if let Some(beyond) = beyond.filter(|_| share.used) {
+        format!(
+            "cut at the expert share {}, the nearest candidate: classifiers trained on splits of \
+             the fused rank fit {} (separation {}){beyond}; labels from a review start there \
+             and move it",
+            short_decimal(share.share.clamp(lo, hi), 2),
             short_decimal(share.share, 2),
             short_decimal(share.separation, 2),
         )
@@ -580,17 +601,16 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
     } else if share.separation >= crate::filter::share::MIN_SEPARATION
         && !crate::filter::share::within_candidates(share.share)
     {
-        // Separated well enough, but the fit put the share beyond the candidates: no candidate
-        // split is the share's, so the curve cannot place the cut.
-        let candidates = &crate::filter::share::CANDIDATE_SHARES;
+        // Separated well enough, but the fit put the share beyond the candidates and the
+        // config keeps the top half there.
         format!(
             "the top half: classifiers trained on splits of the fused rank fit the expert share \
              {} (separation {}), outside the {}-{} the check measures; review a few near the \
              cut and the labels set it",
             short_decimal(share.share, 2),
             short_decimal(share.separation, 2),
-            short_decimal(candidates[0], 2),
-            short_decimal(candidates[candidates.len() - 1], 2),
+            short_decimal(lo, 2),
+            short_decimal(hi, 2),
         )
     } else {
         format!(
@@ -666,6 +686,7 @@ mod short_decimal_tests {
             used: true,
             classifier_weight: None,
             trust_withheld: false,
+            beyond_candidates: false,
             curve: Vec::new(),
             trusted: None,
             return_bound: None,
@@ -736,6 +757,31 @@ mod short_decimal_tests {
             "{outside}"
         );
         assert!(!outside.contains("too little"), "{outside}");
+        // Where the config uses such a fit: the cut at the nearest candidate, and the fit.
+        share.used = true;
+        share.beyond_candidates = true;
+        share.share = 0.14;
+        let nearest = super::share_sentence(&share);
+        assert!(
+            nearest.starts_with(
+                "cut at the expert share 0.2, the nearest candidate: classifiers trained on \
+                 splits of the fused rank fit 0.14 (separation 0.97), below the 0.2-0.8 the \
+                 check measures"
+            ),
+            "{nearest}"
+        );
+        share.trusted = Some(crate::filter::share::TrustedShare {
+            share: 0.3,
+            curve: Vec::new(),
+        });
+        let again = super::share_sentence(&share);
+        assert!(
+            again.starts_with(
+                "classifiers trained on splits of the fused rank fit the expert share 0.14 \
+                 (separation 0.97), below the 0.2-0.8 the check measures; measured again"
+            ),
+            "{again}"
+        );
     }
 
     #[test]

@@ -89,7 +89,8 @@ pub enum Recipe {
     /// classifier carries push, where experts fail and weak checkpoints
     /// succeed: there the two weigh the same, and the classifier 0.9 where the share check's
     /// classifiers separate well, the share then measured again on that rank
-    /// ([`PUSH_TRUSTED_CLASSIFIER`]). Each classifier's turn trains
+    /// ([`PUSH_TRUSTED_CLASSIFIER`]), and a share the check fits beyond its candidates is cut
+    /// at the nearest one ([`FilterConfig::share_beyond_candidates`]). Each classifier's turn trains
     /// at most [`ROBUST_MAX_STEPS_PER_TURN`] steps.
     #[default]
     Robust,
@@ -143,6 +144,10 @@ impl Recipe {
                 // curve rises again at the split that takes in a near-expert checkpoint
                 // (docs/RESULTS.md); on push the return does not separate them.
                 config.bound_share_by_return = task == Task::Lift;
+                // Measured on push (a fit below the candidates kept the top half at or below
+                // the return's top 10 %); on lift a fit beyond them has not been seen at a
+                // separation the guard lets through.
+                config.share_beyond_candidates = task == Task::Push;
             }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
@@ -424,6 +429,12 @@ mod tests {
             Recipe::Paper.config(Task::Lift),
         ] {
             assert!(!config.bound_share_by_return);
+        }
+        // A fit beyond the check's candidates is cut at the nearest on push, where it was
+        // measured, and keeps the top half elsewhere.
+        assert!(Recipe::Robust.config(Task::Push).share_beyond_candidates);
+        for task in [Task::Lift, Task::Generic] {
+            assert!(!Recipe::Robust.config(task).share_beyond_candidates);
         }
         assert!(!Recipe::Sift.config(Task::Push).estimate_share);
         // Labels start from the measured share in the default only.
