@@ -679,7 +679,13 @@ mod short_decimal_tests {
 
     #[test]
     fn the_share_sentence_says_the_cut_or_why_the_top_half() {
-        use crate::filter::share::ShareEstimate;
+        use crate::filter::share::{ShareEstimate, TrustedShare};
+        let trusted_at = |share| {
+            Some(TrustedShare {
+                share,
+                curve: Vec::new(),
+            })
+        };
         let mut share = ShareEstimate {
             share: 0.37,
             separation: 0.88,
@@ -720,10 +726,7 @@ mod short_decimal_tests {
             trusted.ends_with("the classifier weighs 0.75 in the rank that is cut"),
             "{trusted}"
         );
-        share.trusted = Some(crate::filter::share::TrustedShare {
-            share: 0.3,
-            curve: Vec::new(),
-        });
+        share.trusted = trusted_at(0.3);
         let again = super::share_sentence(&share);
         assert!(
             again.starts_with(
@@ -770,10 +773,7 @@ mod short_decimal_tests {
             ),
             "{nearest}"
         );
-        share.trusted = Some(crate::filter::share::TrustedShare {
-            share: 0.3,
-            curve: Vec::new(),
-        });
+        share.trusted = trusted_at(0.3);
         let again = super::share_sentence(&share);
         assert!(
             again.starts_with(
