@@ -563,8 +563,7 @@ pub fn short_decimal(x: f64, places: usize) -> String {
 pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
     // Set only where the check was used (`ShareEstimate::bound_by_return`).
     let bounded = share.return_bound;
-    let candidates = &crate::filter::share::CANDIDATE_SHARES;
-    let (lo, hi) = (candidates[0], candidates[candidates.len() - 1]);
+    let (lo, hi) = crate::filter::share::candidate_range();
     // Where the fit lay beyond the candidates and the run cut at the nearest one.
     let beyond = share.beyond_candidates.then(|| {
         format!(
@@ -587,7 +586,8 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             "cut at the expert share {}, the nearest candidate: classifiers trained on splits of \
              the fused rank fit {} (separation {}){beyond}; labels from a review start there \
              and move it",
-            short_decimal(share.share.clamp(lo, hi), 2),
+            // The cut the run made: the fit at the nearest candidate.
+            short_decimal(share.measured_share(), 2),
             short_decimal(share.share, 2),
             short_decimal(share.separation, 2),
         )
