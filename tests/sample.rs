@@ -851,3 +851,42 @@ fn the_review_curves_print_one_row_per_dataset_order_and_label_count() {
     let row: Vec<&str> = lines[2].split('|').map(str::trim).collect();
     assert_eq!(row[4], row[5], "{stdout}");
 }
+
+#[test]
+fn the_nested_check_prints_one_row_per_result_scored_on_the_whole_set() {
+    // bench/nested_check.sh on the sample with its shipped result (12 of 40 selected, every
+    // one expert): the run's columns are that selection's score on all 40 episodes, whatever
+    // the subset's check finds; a cheap schedule for the subset's filter.
+    let sample = common::sample();
+    let result = sample.with_file_name("sample.result.json");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/nested_check.sh");
+    let tmp = tempfile::tempdir().unwrap();
+    let run = std::process::Command::new("bash")
+        .arg(&script)
+        .arg(&sample)
+        .arg(&result)
+        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
+        .env("SIFT_FILTER_FLAGS", "--epochs 1 --max-turns 2")
+        .env("TMPDIR", tmp.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(run.status.success(), "{stdout}\n{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 3, "header, rule, one row: {stdout}");
+    let row: Vec<&str> = lines[2].split('|').map(str::trim).collect();
+    assert_eq!(row[1], "sample.result.json (seed 0)", "{stdout}");
+    assert_eq!(row[2], "12, 0.825 / 1.000", "{stdout}");
+    assert_eq!(row[3], "expert 12", "{stdout}");
+    // The nested selection lies inside the run's: never more episodes, never a non-expert.
+    let nested: usize = row[5].split(',').next().unwrap().parse().unwrap();
+    assert!((1..=12).contains(&nested), "{stdout}");
+    assert!(row[5].ends_with("/ 1.000"), "{stdout}");
+    // Its work folder is removed.
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        0,
+        "{stdout}"
+    );
+}
