@@ -599,23 +599,20 @@ fn the_filter_suite_prints_one_row_per_labelled_dataset() {
     )
     .unwrap();
     std::os::unix::fs::symlink(&sample, dir.path().join("unlabelled.zarr")).unwrap();
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/filter_suite.sh");
-    let run = std::process::Command::new("bash")
-        .arg(&script)
-        .arg(dir.path())
-        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
-        .env("SEEDS", "0")
-        .env("KEEP", dir.path().join("runs"))
-        // The top half, without the share check: the suite's format is what is tested here.
-        .env(
-            "SIFT_FILTER_FLAGS",
-            "--epochs 1 --max-turns 1 --no-estimate-share",
-        )
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8(run.stdout).unwrap();
-    let stderr = String::from_utf8(run.stderr).unwrap();
-    assert!(run.status.success(), "{stdout}\n{stderr}");
+    let keep = dir.path().join("runs");
+    let (stdout, stderr) = bench_script(
+        "filter_suite.sh",
+        &[dir.path().as_os_str()],
+        &[
+            ("SEEDS", "0".as_ref()),
+            ("KEEP", keep.as_os_str()),
+            // The top half, without the share check: the suite's format is what is tested here.
+            (
+                "SIFT_FILTER_FLAGS",
+                "--epochs 1 --max-turns 1 --no-estimate-share".as_ref(),
+            ),
+        ],
+    );
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(lines.len(), 3, "header, rule, one row: {stdout}");
     assert!(
@@ -822,21 +819,17 @@ fn the_review_curves_print_one_row_per_dataset_order_and_label_count() {
         dir.path().join("sample.labels.csv"),
     )
     .unwrap();
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/review_curves.sh");
-    let run = std::process::Command::new("bash")
-        .arg(&script)
-        .arg(dir.path())
-        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
-        .env("SEEDS", "0")
-        .env("ORDERS", "queue")
-        .env("BUDGET", "2")
-        .env("PER_ROUND", "1")
-        .env("SIFT_REVIEW_FLAGS", "--epochs 1 --max-turns 2")
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8(run.stdout).unwrap();
-    let stderr = String::from_utf8(run.stderr).unwrap();
-    assert!(run.status.success(), "{stdout}\n{stderr}");
+    let (stdout, _) = bench_script(
+        "review_curves.sh",
+        &[dir.path().as_os_str()],
+        &[
+            ("SEEDS", "0".as_ref()),
+            ("ORDERS", "queue".as_ref()),
+            ("BUDGET", "2".as_ref()),
+            ("PER_ROUND", "1".as_ref()),
+            ("SIFT_REVIEW_FLAGS", "--epochs 1 --max-turns 2".as_ref()),
+        ],
+    );
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(
         lines.len(),
@@ -859,20 +852,15 @@ fn the_nested_check_prints_one_row_per_result_scored_on_the_whole_set() {
     // the subset's check finds; a cheap schedule for the subset's filter.
     let sample = common::sample();
     let result = sample.with_file_name("sample.result.json");
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/nested_check.sh");
     let tmp = tempfile::tempdir().unwrap();
-    let run = std::process::Command::new("bash")
-        .arg(&script)
-        .arg(&sample)
-        .arg(&result)
-        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
-        .env("SIFT_FILTER_FLAGS", "--epochs 1 --max-turns 2")
-        .env("TMPDIR", tmp.path())
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8(run.stdout).unwrap();
-    let stderr = String::from_utf8(run.stderr).unwrap();
-    assert!(run.status.success(), "{stdout}\n{stderr}");
+    let (stdout, _) = bench_script(
+        "nested_check.sh",
+        &[sample.as_os_str(), result.as_os_str()],
+        &[
+            ("SIFT_FILTER_FLAGS", "--epochs 1 --max-turns 2".as_ref()),
+            ("TMPDIR", tmp.path().as_os_str()),
+        ],
+    );
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(lines.len(), 3, "header, rule, one row: {stdout}");
     let row: Vec<&str> = lines[2].split('|').map(str::trim).collect();
@@ -889,4 +877,27 @@ fn the_nested_check_prints_one_row_per_result_scored_on_the_whole_set() {
         0,
         "{stdout}"
     );
+}
+
+/// Runs `bench/NAME` with bash on `args`, with the tests' `sift` as `SIFT` and `env` beside it;
+/// asserts that it succeeded and returns its stdout and stderr.
+fn bench_script(
+    name: &str,
+    args: &[&std::ffi::OsStr],
+    env: &[(&str, &std::ffi::OsStr)],
+) -> (String, String) {
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench")
+        .join(name);
+    let run = std::process::Command::new("bash")
+        .arg(&script)
+        .args(args)
+        .env("SIFT", env!("CARGO_BIN_EXE_sift"))
+        .envs(env.iter().copied())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let stderr = String::from_utf8(run.stderr).unwrap();
+    assert!(run.status.success(), "bench/{name}: {stdout}\n{stderr}");
+    (stdout, stderr)
 }
