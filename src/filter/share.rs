@@ -136,8 +136,8 @@ impl ShareEstimate {
     /// learnable split lies at the range's end or past it, and the top half is the reading of
     /// the data furthest from that (push-hold-5, a push set two fifths expert rolled out
     /// again: fits of 0.14 and 0.09 at separations of 0.85 and 0.72 kept the top half, at or
-    /// below the return's top 10 %; docs/RESULTS.md). The trusted check, where it runs, then measures
-    /// the share again on its own rank. A fit that separates too little stays unused.
+    /// below the return's top 10 %; docs/RESULTS.md). The trusted check, where it runs, then
+    /// measures the share again on its own rank. A fit that separates too little stays unused.
     pub fn use_beyond_candidates(&mut self) {
         if !self.used
             && !self.curve.is_empty()
