@@ -448,8 +448,12 @@ fn diagnostics_ui(ui: &mut Ui, d: &sift::filter::Diagnostics) {
         };
         let again = share.trusted.as_ref().map_or(String::new(), |t| {
             format!(
-                ". Again on the rank that trusts the classifier ({}): the cut is at its peak",
-                curve(&t.curve)
+                ". Again on the rank that trusts the classifier ({}): the cut is at its peak{}",
+                curve(&t.curve),
+                t.peak_bound.map_or(String::new(), |b| format!(
+                    " among the splits up to {:.0} %, a candidate step above the first fit",
+                    100.0 * b
+                ))
             )
         });
         ui.label(sift::workspace::share_sentence(share))

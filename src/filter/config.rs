@@ -317,6 +317,17 @@ pub struct TrustedClassifier {
     /// no.
     #[serde(default)]
     pub unless_stalled: bool,
+    /// Where the share is measured again (`recheck_share`), the most its peak may lie above the
+    /// first check's fit (in share; the fit at the nearest candidate where it lies beyond
+    /// them): the cut goes at the peak of the points up to that bound
+    /// ([`crate::filter::share::peak_share_at_most`]). The first fit leans above the share,
+    /// not below, where a weak policy nearly as good as the expert ranks just below it, so a
+    /// peak that sharp curves place well lies below the fit or within a step above it; a peak
+    /// further above is the argmax of a flat curve (push-hold-8's seed 1: a fit of 0.51, a
+    /// curve within 0.10 from 0.2 to 0.8, its peak at 0.8 and 32 of 40 selected). `None`:
+    /// unbounded (files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_peak_above_fit: Option<f64>,
 }
 
 impl TrustedClassifier {
@@ -526,6 +537,7 @@ mod tests {
             refine_peak: true,
             with_review: true,
             unless_stalled,
+            max_peak_above_fit: Some(0.1),
         };
         assert!(trusted(true).trusts(0.85, false));
         assert!(!trusted(true).trusts(0.849, false));
@@ -538,6 +550,7 @@ mod tests {
         )
         .unwrap();
         assert!(!old.unless_stalled && !old.with_review && !old.refine_peak);
+        assert_eq!(old.max_peak_above_fit, None);
     }
 
     #[test]

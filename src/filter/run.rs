@@ -16,7 +16,8 @@ use super::fusion::{
     standardise, weighted_fused_quantiles,
 };
 use super::share::{
-    CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share, refined_share,
+    CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share,
+    peak_share_at_most, refined_share,
 };
 use crate::dataset::Dataset;
 use crate::dataset::stats::episode_stats;
@@ -999,9 +1000,17 @@ fn check_share(
             // points.
             let shares = (&CANDIDATE_SHARES[..], 0);
             let mut curve = share_points(ds, config, scores, sampling, shares, cancel, progress)?;
+            // The first fit, on the recipe's rank, bounds the peak where the config asks.
+            let bound = trusted
+                .max_peak_above_fit
+                .map_or(f64::INFINITY, |d| estimate.measured_share() + d);
+            // Recorded where it moved the cut: the candidates peaked above it.
+            let peak_bound = peak_share(&curve)
+                .filter(|&p| p > bound + 1e-9)
+                .map(|_| bound);
             // Half a candidate step below the peak: above it the points lean high.
             if trusted.refine_peak
-                && let Some(peak) = peak_share(&curve)
+                && let Some(peak) = peak_share_at_most(&curve, bound)
             {
                 let below = [refined_share(peak)];
                 let salt = CANDIDATE_SHARES.len();
@@ -1016,8 +1025,12 @@ fn check_share(
                 )?);
                 curve.sort_by(|a, b| a.share.total_cmp(&b.share));
             }
-            if let Some(share) = peak_share(&curve) {
-                estimate.trusted = Some(TrustedShare { share, curve });
+            if let Some(share) = peak_share_at_most(&curve, bound) {
+                estimate.trusted = Some(TrustedShare {
+                    share,
+                    curve,
+                    peak_bound,
+                });
             }
         }
     }
@@ -2224,6 +2237,32 @@ mod tests {
                 .count()
         };
         assert!(wrong(&rt) <= 4, "{} wrong", wrong(&rt));
+        // Bounded by the first fit where the config asks, the bound below that peak: the same
+        // points, the cut at the best of those up to the bound, and the bound recorded.
+        let bound = again.share - 0.09;
+        let bounded_config = FilterConfig {
+            trusted_classifier: trusted(share.separation, (true, false), (false, false)).map(|t| {
+                TrustedClassifier {
+                    max_peak_above_fit: Some(bound - share.share),
+                    ..t
+                }
+            }),
+            ..config.clone()
+        };
+        let rb = run(&ds, &bounded_config, &AtomicBool::new(false), &mut |_| {})
+            .unwrap()
+            .result;
+        let rb_share = rb.diagnostics.as_ref().unwrap().share.clone().unwrap();
+        match (peak_share_at_most(&again.curve, bound), rb_share.trusted) {
+            (Some(cut), Some(b)) => {
+                assert_eq!((b.share, &b.curve), (cut, &again.curve));
+                assert!((b.peak_bound.unwrap() - bound).abs() < 1e-12, "{b:?}");
+                assert!((rb.theta_conf - (1.0 - cut)).abs() < 1e-12);
+            }
+            // No candidate up to the bound: no trusted cut, the first fit's instead.
+            (None, b) => assert_eq!(b, None),
+            (cut, b) => panic!("{cut:?} {b:?}"),
+        }
         // Refined where the config asks: one more split half a candidate step below the
         // second curve's peak, the cut at the better of the two; the second curve's own points
         // as they were.
@@ -2446,6 +2485,7 @@ mod tests {
             refine_peak,
             with_review,
             unless_stalled,
+            max_peak_above_fit: None,
         })
     }
 

@@ -111,10 +111,18 @@ pub struct ShareEstimate {
 /// The share check measured on the rank that trusts the classifier.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrustedShare {
-    /// The candidate share whose split the cross-fitted classifiers learnt best: the cut.
+    /// The candidate share whose split the cross-fitted classifiers learnt best (at most
+    /// `peak_bound`, where that is set): the cut.
     pub share: f64,
     /// The measured points.
     pub curve: Vec<SharePoint>,
+    /// Where the config bounds the peak by the first fit
+    /// ([`crate::filter::TrustedClassifier::max_peak_above_fit`]) and the candidates' curve
+    /// peaked above the bound: the bound, the largest share the cut could take (the refined
+    /// point is measured below the bounded peak). Absent otherwise (and in files written
+    /// before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_bound: Option<f64>,
 }
 
 impl ShareEstimate {
@@ -172,8 +180,19 @@ impl ShareEstimate {
 /// includes that policy is learnable too): the peak, not a fit of the model's symmetric shape,
 /// is the one the data shows.
 pub fn peak_share(points: &[SharePoint]) -> Option<f64> {
+    peak_share_at_most(points, f64::INFINITY)
+}
+
+/// The peak ([`peak_share`]) among the points whose share is at most `max_share`: where the
+/// trusted rank's curve is flat its argmax can lie anywhere, and the first fit, a step or
+/// less below it where the curve is sharp, bounds it
+/// ([`crate::filter::TrustedClassifier::max_peak_above_fit`]). `None` without such points.
+pub fn peak_share_at_most(points: &[SharePoint], max_share: f64) -> Option<f64> {
     points
         .iter()
+        // The shares are multiples of the half step, written as decimals: a bound one step
+        // above a candidate admits the candidate above it.
+        .filter(|p| p.share <= max_share + 1e-9)
         .fold(None::<SharePoint>, |best, p| match best {
             Some(b) if b.consistency >= p.consistency => Some(b),
             _ => Some(*p),
@@ -337,6 +356,7 @@ mod tests {
         fit.trusted = Some(TrustedShare {
             share: 0.35,
             curve: Vec::new(),
+            peak_bound: None,
         });
         assert_eq!(fit.cut_share(), 0.35);
         // lift-dev-3q's curve fits beyond the range at a separation too low to place it:
@@ -388,11 +408,27 @@ mod tests {
             trusted: Some(TrustedShare {
                 share: 0.4,
                 curve: points.clone(),
+                peak_bound: None,
             }),
             ..fit_share(&points)
         };
         assert_eq!(estimate.cut_share(), 0.4);
         assert_eq!(fit_share(&points).cut_share(), fit_share(&points).share);
+    }
+
+    #[test]
+    fn a_bound_keeps_the_peak_of_the_points_up_to_it() {
+        // A flat trusted curve (within 0.05 from 0.3 up, as on push-hold-8's seed 1) peaks at
+        // 0.8; a first fit of 0.51 bounds it to 0.61, where 0.6 is learnt best of the rest.
+        let flat = measured([0.80, 0.87, 0.86, 0.89, 0.90, 0.88, 0.91]);
+        assert_eq!(peak_share(&flat), Some(0.8));
+        assert_eq!(peak_share_at_most(&flat, 0.51 + 0.1), Some(0.6));
+        // A bound on a candidate admits it (0.5 + 0.1 written in decimals is 0.6000000000000001).
+        assert_eq!(peak_share_at_most(&flat, 0.5 + 0.1), Some(0.6));
+        // A bound at or above the peak changes nothing; one below every point leaves none.
+        assert_eq!(peak_share_at_most(&flat, 0.8), Some(0.8));
+        assert_eq!(peak_share_at_most(&flat, f64::INFINITY), Some(0.8));
+        assert_eq!(peak_share_at_most(&flat, 0.1), None);
     }
 
     #[test]
@@ -430,6 +466,7 @@ mod tests {
             trusted: Some(TrustedShare {
                 share: 0.5,
                 curve: points.clone(),
+                peak_bound: None,
             }),
             ..estimate
         };
@@ -449,6 +486,28 @@ mod tests {
         ) {
             let peak = peak_share(&curve(pi, a, &[])).unwrap_or(f64::NAN);
             prop_assert!((peak - pi).abs() <= 0.1 + 1e-9, "{} {}", peak, pi);
+        }
+
+        // The bounded peak is a point no further than the bound, the unbounded peak wherever
+        // that lies within the bound, and never learnt better than it.
+        #[test]
+        fn the_bounded_peak_lies_within_the_bound_and_is_the_peak_where_that_does(
+            consistency in proptest::collection::vec(0.5f64..1.0, 7),
+            bound in 0.0f64..1.0,
+        ) {
+            let points = measured(consistency.try_into().unwrap_or([0.5; 7]));
+            let peak = peak_share(&points).unwrap_or(f64::NAN);
+            match peak_share_at_most(&points, bound) {
+                Some(b) => {
+                    prop_assert!(b <= bound + 1e-9, "{} {}", b, bound);
+                    if peak <= bound {
+                        prop_assert_eq!(b, peak);
+                    }
+                    let at = |s: f64| points.iter().find(|p| p.share == s).map(|p| p.consistency);
+                    prop_assert!(at(b) <= at(peak), "{} {}", b, peak);
+                }
+                None => prop_assert!(bound < CANDIDATE_SHARES[0], "{}", bound),
+            }
         }
 
         #[test]

@@ -634,9 +634,17 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
         );
     }
     if let Some(t) = &share.trusted {
+        // Where the curve peaked more than the bound above the first fit, the cut is the
+        // best split up to the bound.
+        let within = t.peak_bound.map_or(String::new(), |b| {
+            format!(
+                " up to {} (a step above the first fit; the candidates peaked higher)",
+                short_decimal(b, 2)
+            )
+        });
         sentence.push_str(&format!(
-            "; measured again on that rank, the split learnt best is the top {}: the cut is \
-             there (labels from a review start there and move it)",
+            "; measured again on that rank, the split learnt best{within} is the top {}: the \
+             cut is there (labels from a review start there and move it)",
             short_decimal(t.share, 2)
         ));
     }
@@ -684,6 +692,7 @@ mod short_decimal_tests {
             Some(TrustedShare {
                 share,
                 curve: Vec::new(),
+                peak_bound: None,
             })
         };
         let mut share = ShareEstimate {
@@ -738,6 +747,21 @@ mod short_decimal_tests {
         assert!(
             again.contains("the split learnt best is the top 0.3: the cut is there"),
             "{again}"
+        );
+        // Bounded by the first fit: the sentence says up to where, and that the curve peaked
+        // higher.
+        share.trusted = Some(TrustedShare {
+            share: 0.4,
+            curve: Vec::new(),
+            peak_bound: Some(0.47),
+        });
+        let bounded = super::share_sentence(&share);
+        assert!(
+            bounded.contains(
+                "the split learnt best up to 0.47 (a step above the first fit; the candidates \
+                 peaked higher) is the top 0.4: the cut is there"
+            ),
+            "{bounded}"
         );
         share.trusted = None;
         share.classifier_weight = None;

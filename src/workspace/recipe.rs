@@ -63,6 +63,13 @@ pub const LABELS_PRIOR_SD: f64 = 0.1;
 /// there learnt the seed alone (push-hold-2's seed 1, reported on: trusted at a separation of
 /// 0.87, cut at 0.40 where the share is 0.60, 21 experts out); the runs on the tuning sets
 /// that trusted grew beyond their seeds, and keep their results.
+/// The peak is bounded by the first fit (`max_peak_above_fit`, 0.1: a candidate step above it):
+/// the first fit leans above the share where two splits are learnable, not below it, and the
+/// peaks that chose the recheck lay 0.16 below their fits to 0.05 above them; a peak further up
+/// is the argmax of a flat curve (push-hold-8's seed 1, a tuning set by then: a fit of 0.51, the
+/// candidates' curve within 0.10 from 0.2 to 0.8 and its peak at 0.8, 0.600 accuracy; bounded,
+/// the refined point 0.55 was learnt best of all, 0.850). The runs that chose the recheck and
+/// the refinement, and push-tune-flat's, keep their results (docs/RESULTS.md).
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
@@ -70,6 +77,7 @@ pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     refine_peak: true,
     with_review: true,
     unless_stalled: true,
+    max_peak_above_fit: Some(0.1),
 };
 
 /// A named set of filter settings.
