@@ -1003,11 +1003,10 @@ fn check_share(
             // The first fit, on the recipe's rank, bounds the peak where the config asks.
             let bound = trusted
                 .max_peak_above_fit
-                .map_or(f64::INFINITY, |d| estimate.measured_share() + d);
+                .map_or(f64::INFINITY, |d| estimate.fit_at_candidates() + d);
             // Recorded where it moved the cut: the candidates peaked above it.
-            let peak_bound = peak_share(&curve)
-                .filter(|&p| p > bound + 1e-9)
-                .map(|_| bound);
+            let peak_bound =
+                (peak_share_at_most(&curve, bound) != peak_share(&curve)).then_some(bound);
             // Half a candidate step below the peak: above it the points lean high.
             if trusted.refine_peak
                 && let Some(peak) = peak_share_at_most(&curve, bound)

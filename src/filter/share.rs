@@ -129,13 +129,20 @@ impl ShareEstimate {
     /// The share the check measured for the cut: the trusted rank's peak, else the fit (at
     /// the nearest candidate where it lies beyond them).
     pub fn measured_share(&self) -> f64 {
+        self.trusted
+            .as_ref()
+            .map_or(self.fit_at_candidates(), |t| t.share)
+    }
+
+    /// The first check's fit, at the nearest candidate where it lies beyond them and the run
+    /// used it there: the share the trusted check's peak is bounded by.
+    pub fn fit_at_candidates(&self) -> f64 {
         let (lo, hi) = candidate_range();
-        let fit = if self.beyond_candidates {
+        if self.beyond_candidates {
             self.share.clamp(lo, hi)
         } else {
             self.share
-        };
-        self.trusted.as_ref().map_or(fit, |t| t.share)
+        }
     }
 
     /// Uses a fit that separates well enough but lies beyond the candidates' range, with the
