@@ -536,7 +536,15 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     .as_ref()
                     .map(|d| sift::workspace::Recipe::Robust.config(d.task()));
                 let bounded = recipe.as_ref().is_some_and(|c| c.bound_share_by_return);
+                let capped = recipe
+                    .as_ref()
+                    .is_some_and(|c| c.max_untrusted_share.is_some());
                 ui.weak(match (f.estimate_share, bounded) {
+                    (true, false) if capped => {
+                        "the loop below, then the fused rank of return and classifier, cut at the \
+                         expert share its classifiers measure, no higher than the top half where \
+                         they separate too little to be trusted (the top half where they cannot)"
+                    }
                     (true, false) => {
                         "the loop below, then the fused rank of return and classifier, cut at the \
                          expert share its classifiers measure (the top half where they cannot)"

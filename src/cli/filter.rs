@@ -76,9 +76,10 @@ pub enum RecipeArg {
     /// (0.1 where the share check's classifiers separate at 0.85 or more and the loop grew
     /// beyond its seed, the share then measured again on that rank, its peak, at most a
     /// candidate step above the first fit, refined half a step below), cut at the expert share
-    /// its classifiers measure where they separate the classes (on push at the nearest candidate where the fit lies beyond the 0.2-0.8 they
-    /// measure; on lift no higher than the share a two-class mixture of the return alone puts
-    /// on the experts), the top half otherwise.
+    /// its classifiers measure where they separate the classes (on push at the nearest
+    /// candidate where the fit lies beyond the 0.2-0.8 they measure, and no higher than the
+    /// top half where they separate under 0.85; on lift no higher than the share a two-class
+    /// mixture of the return alone puts on the experts), the top half otherwise.
     /// Above both return baselines on most push and lift sets measured, not all: not where a
     /// weak checkpoint returns as much as the expert on 40 episodes (docs/RESULTS.md).
     Robust,

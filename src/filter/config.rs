@@ -448,6 +448,14 @@ pub struct FilterConfig {
     /// it existed: no.
     #[serde(default)]
     pub share_beyond_candidates: bool,
+    /// Where the share check is used but its fit separates less than the trusted classifier's
+    /// threshold ([`TrustedClassifier::min_separation`]; every fit where the config trusts no
+    /// classifier), cut at no more than this share
+    /// ([`crate::filter::share::ShareEstimate::cap_untrusted`]): without the trusted rank's
+    /// peak to correct it, a fit that leans above the share cuts weak episodes in. Files
+    /// written before it existed: `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_untrusted_share: Option<f64>,
     /// With review labels and `estimate_share`, run the same share check as without them and
     /// start the labels' threshold from its cut: a normal prior of this sd (in fused quantile)
     /// around it ([`crate::filter::fusion::ThresholdPrior`]), so a few labels refine the
@@ -505,6 +513,7 @@ impl FilterConfig {
             estimate_share: false,
             bound_share_by_return: false,
             share_beyond_candidates: false,
+            max_untrusted_share: None,
             labels_prior_sd: None,
             seed: 0,
             precision: Precision::Bf16,

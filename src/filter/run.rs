@@ -1036,6 +1036,13 @@ fn check_share(
     if config.bound_share_by_return {
         estimate.bound_by_return(Fit::new(&[returns]).expert_fraction());
     }
+    if let Some(cap) = config.max_untrusted_share {
+        // The config's threshold, labels or not: the same check caps the same fits.
+        let trusted_from = config
+            .trusted_classifier
+            .map_or(f64::INFINITY, |t| t.min_separation);
+        estimate.cap_untrusted(cap, trusted_from);
+    }
     Ok((estimate, weight))
 }
 
@@ -2187,6 +2194,25 @@ mod tests {
         for e in &bounded.episodes {
             assert_eq!(e.selected, e.fused.unwrap() >= bounded.theta_conf);
         }
+        // Capped where the classifier is not trusted (the config trusts none: every fit): the
+        // same check, the cut at the cap below the share, and the cap recorded.
+        let capped = run(
+            &ds,
+            &FilterConfig {
+                max_untrusted_share: Some(0.2),
+                ..config.clone()
+            },
+            &AtomicBool::new(false),
+            &mut |_| {},
+        )
+        .unwrap()
+        .result;
+        let c = capped.diagnostics.as_ref().unwrap().share.clone().unwrap();
+        assert_eq!((c.share, &c.curve), (share.share, &share.curve));
+        assert_eq!((c.untrusted_cap, c.cut_share()), (Some(0.2), 0.2));
+        assert!((capped.theta_conf - 0.8).abs() < 1e-12);
+        let n_capped = capped.episodes.iter().filter(|e| e.selected).count();
+        assert!(n_capped <= 9 && n_capped < n_selected, "{n_capped}");
         // A classifier that separates that well is trusted where the config says so: the same
         // share, cut on the ranks of the classifier alone.
         let trusting_with = |min_separation: f64, (recheck_share, refine_peak): (bool, bool)| {

@@ -106,6 +106,12 @@ pub struct ShareEstimate {
     /// written before it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub return_bound: Option<f64>,
+    /// The cap on the cut where the config caps a fit whose classifiers separate too little to
+    /// be trusted ([`crate::filter::FilterConfig::max_untrusted_share`]) and the cut lay above
+    /// it: the cut is there instead ([`ShareEstimate::cap_untrusted`]). Absent otherwise (and
+    /// in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub untrusted_cap: Option<f64>,
 }
 
 /// The share check measured on the rank that trusts the classifier.
@@ -165,10 +171,28 @@ impl ShareEstimate {
     }
 
     /// The share the run cut at where it used the check: the measured share, or the return's
-    /// where that bound it.
+    /// or the untrusted cap where that bound it.
     pub fn cut_share(&self) -> f64 {
         let measured = self.measured_share();
-        self.return_bound.map_or(measured, |b| measured.min(b))
+        let bounded = self.return_bound.map_or(measured, |b| measured.min(b));
+        self.untrusted_cap.map_or(bounded, |c| bounded.min(c))
+    }
+
+    /// Caps the cut at `cap` where the check is used, its fit separates less than
+    /// `trusted_from` (the trusted classifier's threshold, so that no trusted rank's peak
+    /// re-measured the share) and the cut lay above the cap ([`ShareEstimate::untrusted_cap`]).
+    /// Why: the fit leans above the share where a weak policy nearly as good as the expert
+    /// ranks just below it (this module's docs), and only the trusted rank's peak corrects
+    /// that; an untrusted fit above half cut push sets two fifths expert or less below both
+    /// return baselines (push-hold-9 rolled out again, seed 1: 0.60 at separation 0.78;
+    /// push-hold-7, 0.49-0.63 where 0.175 is expert; docs/RESULTS.md).
+    pub fn cap_untrusted(&mut self, cap: f64, trusted_from: f64) {
+        self.untrusted_cap = None;
+        self.untrusted_cap = (self.used
+            && self.trusted.is_none()
+            && self.separation < trusted_from
+            && cap < self.cut_share())
+        .then_some(cap);
     }
 
     /// Bounds the cut by `share`, the return mixture's expert share, where the check is used
@@ -289,6 +313,7 @@ pub fn fit_share(points: &[SharePoint]) -> ShareEstimate {
         curve: points.to_vec(),
         trusted: None,
         return_bound: None,
+        untrusted_cap: None,
     }
 }
 
@@ -481,6 +506,62 @@ mod tests {
         assert_eq!(trusted.cut_share(), 0.45);
         trusted.bound_by_return(0.55);
         assert_eq!(trusted.cut_share(), 0.5);
+    }
+
+    #[test]
+    fn an_untrusted_cut_is_capped_from_above_only() {
+        // A fit of 0.60 at separation 0.78 (push-hold-9 rolled out again, seed 1), under the
+        // trusted classifier's 0.85: the cut goes to the cap, and the cap is recorded.
+        let mut estimate = fit_share(&curve(0.6, 0.78, &[]));
+        assert!(
+            estimate.used && (estimate.share - 0.6).abs() < 0.015,
+            "{estimate:?}"
+        );
+        assert!((estimate.separation - 0.78).abs() < 0.01, "{estimate:?}");
+        estimate.cap_untrusted(0.5, 0.85);
+        assert_eq!(
+            (estimate.untrusted_cap, estimate.cut_share()),
+            (Some(0.5), 0.5)
+        );
+        assert_eq!(estimate.measured_share(), estimate.share);
+        // Applied again with a cap above the cut, it no longer binds: nothing recorded.
+        estimate.cap_untrusted(0.7, 0.85);
+        assert_eq!(estimate.untrusted_cap, None);
+        assert_eq!(estimate.cut_share(), estimate.share);
+        // A separation at the trusted classifier's threshold is not capped, nor an unused fit.
+        estimate.cap_untrusted(0.5, 0.78 - 0.02);
+        assert_eq!(estimate.untrusted_cap, None);
+        let mut unused = ShareEstimate {
+            used: false,
+            ..estimate.clone()
+        };
+        unused.cap_untrusted(0.5, 0.85);
+        assert_eq!(unused.untrusted_cap, None);
+        // A cut below the cap stays where it is; with the return's bound the lower of the two.
+        let mut low = fit_share(&curve(0.35, 0.78, &[]));
+        low.cap_untrusted(0.5, 0.85);
+        assert_eq!((low.untrusted_cap, low.cut_share()), (None, low.share));
+        estimate.return_bound = Some(0.45);
+        estimate.cap_untrusted(0.5, 0.85);
+        assert_eq!((estimate.untrusted_cap, estimate.cut_share()), (None, 0.45));
+        estimate.return_bound = Some(0.55);
+        estimate.cap_untrusted(0.5, 0.85);
+        assert_eq!(
+            (estimate.untrusted_cap, estimate.cut_share()),
+            (Some(0.5), 0.5)
+        );
+        // The trusted rank's peak is not capped: the trusted check corrects the lean itself.
+        let mut trusted = ShareEstimate {
+            trusted: Some(TrustedShare {
+                share: 0.6,
+                curve: Vec::new(),
+                peak_bound: None,
+            }),
+            return_bound: None,
+            ..estimate
+        };
+        trusted.cap_untrusted(0.5, 0.85);
+        assert_eq!((trusted.untrusted_cap, trusted.cut_share()), (None, 0.6));
     }
 
     proptest! {

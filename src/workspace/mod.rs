@@ -30,8 +30,8 @@ use crate::formats::{self, Overwrite, ReadOptions};
 use crate::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis};
 
 pub use recipe::{
-    FilterOptions, LIFT_CLASSIFIER_WEIGHT, NegativeKinds, PUSH_TRUSTED_CLASSIFIER,
-    ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice, ThresholdChoice,
+    FilterOptions, LIFT_CLASSIFIER_WEIGHT, NegativeKinds, PUSH_MAX_UNTRUSTED_SHARE,
+    PUSH_TRUSTED_CLASSIFIER, ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice, ThresholdChoice,
 };
 
 /// Which result file opens with a dataset.
@@ -573,7 +573,11 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(hi, 2),
         )
     });
-    let mut sentence = if share.used && (share.trusted.is_some() || bounded.is_some()) {
+    // Set only where it moved the cut (`ShareEstimate::cap_untrusted`).
+    let capped = share.untrusted_cap;
+    let mut sentence = if share.used
+        && (share.trusted.is_some() || bounded.is_some() || capped.is_some())
+    {
         format!(
             "classifiers trained on splits of the fused rank fit the expert share {} \
              (separation {}){}",
@@ -655,6 +659,14 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
             short_decimal(bound, 2)
         ));
     }
+    if let Some(cap) = capped {
+        sentence.push_str(&format!(
+            "; separated too little to trust the classifier, whose fit leans high where a weak \
+             policy ranks just below the expert: the cut goes no higher than the top {} \
+             (labels from a review start there and move it)",
+            short_decimal(cap, 2)
+        ));
+    }
     sentence
 }
 
@@ -705,6 +717,7 @@ mod short_decimal_tests {
             curve: Vec::new(),
             trusted: None,
             return_bound: None,
+            untrusted_cap: None,
         };
         let used = super::share_sentence(&share);
         assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
@@ -722,6 +735,18 @@ mod short_decimal_tests {
             "{bounded}"
         );
         share.return_bound = None;
+        share.untrusted_cap = Some(0.3);
+        let capped = super::share_sentence(&share);
+        assert!(
+            capped.starts_with(
+                "classifiers trained on splits of the fused rank fit the expert share 0.37"
+            ) && capped.ends_with(
+                "the cut goes no higher than the top 0.3 (labels from a review start there and \
+                 move it)"
+            ),
+            "{capped}"
+        );
+        share.untrusted_cap = None;
         share.trust_withheld = true;
         let withheld = super::share_sentence(&share);
         assert!(

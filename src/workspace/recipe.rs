@@ -30,6 +30,14 @@ pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 /// cost 0.02 of accuracy on the seed measured both ways (docs/RESULTS.md).
 pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 
+/// The default recipe's cap on a push cut whose share check separates too little for the
+/// trusted classifier ([`FilterConfig::max_untrusted_share`]): the top half. Chosen on push-hold-9
+/// rolled out again and push-hold-7 (sets already reported on, then tuning sets;
+/// docs/RESULTS.md), where every untrusted fit above half lay above the truth (0.40 and
+/// 0.175 expert) and cut below the return's baselines; no push fit under the trusted threshold
+/// has been seen above half where the share was.
+pub const PUSH_MAX_UNTRUSTED_SHARE: f64 = 0.5;
+
 /// How far the default lets review labels move the threshold from the share check's cut
 /// ([`FilterConfig::labels_prior_sd`]), in fused quantile: one step of the check's candidate
 /// shares, about what five labels at the cut say on their own (docs/RESULTS.md: labels that
@@ -98,8 +106,10 @@ pub enum Recipe {
     /// succeed: there the two weigh the same, and the classifier 0.9 where the share check's
     /// classifiers separate well, the share then measured again on that rank
     /// ([`PUSH_TRUSTED_CLASSIFIER`]), and a share the check fits beyond its candidates is cut
-    /// at the nearest one ([`FilterConfig::share_beyond_candidates`]). Each classifier's turn trains
-    /// at most [`ROBUST_MAX_STEPS_PER_TURN`] steps.
+    /// at the nearest one ([`FilterConfig::share_beyond_candidates`]); where they separate too
+    /// little to be trusted, the cut goes no higher than the top half
+    /// ([`PUSH_MAX_UNTRUSTED_SHARE`]). Each classifier's turn trains at most
+    /// [`ROBUST_MAX_STEPS_PER_TURN`] steps.
     #[default]
     Robust,
     /// The paper's: the mean p(expert), theta_conf 0.96 push / 0.95 lift, synthetic negatives
@@ -156,6 +166,12 @@ impl Recipe {
                 // the return's top 10 %); on lift a fit beyond them has not been seen at a
                 // separation the guard lets through.
                 config.share_beyond_candidates = task == Task::Push;
+                // Measured on push, where the trusted classifier's threshold separates the fits
+                // the trusted rank corrects from those it does not; on lift untrusted fits above
+                // half were right as often as not (lift-share, lift-hold-2) and the return's
+                // mixture bounds the cut instead.
+                config.max_untrusted_share =
+                    (task == Task::Push).then_some(PUSH_MAX_UNTRUSTED_SHARE);
             }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
@@ -443,6 +459,19 @@ mod tests {
         assert!(Recipe::Robust.config(Task::Push).share_beyond_candidates);
         for task in [Task::Lift, Task::Generic] {
             assert!(!Recipe::Robust.config(task).share_beyond_candidates);
+        }
+        // An untrusted fit is capped at the top half on push only.
+        assert_eq!(
+            Recipe::Robust.config(Task::Push).max_untrusted_share,
+            Some(PUSH_MAX_UNTRUSTED_SHARE)
+        );
+        for config in [
+            Recipe::Robust.config(Task::Lift),
+            Recipe::Robust.config(Task::Generic),
+            Recipe::Sift.config(Task::Push),
+            Recipe::Paper.config(Task::Push),
+        ] {
+            assert_eq!(config.max_untrusted_share, None);
         }
         assert!(!Recipe::Sift.config(Task::Push).estimate_share);
         // Labels start from the measured share in the default only.
