@@ -809,8 +809,8 @@ fn bench_review_prints_one_json_object_per_round_and_nothing_else() {
 
 #[test]
 fn the_review_curves_print_one_row_per_dataset_order_and_label_count() {
-    // bench/review_curves.sh on a folder holding the sample and its labels: one seed, the
-    // queue only, two labels in two rounds.
+    // bench/review_curves.sh on a folder holding the sample and its labels: two seeds side by
+    // side (JOBS=2), the queue only, two labels in two rounds.
     let dir = tempfile::tempdir().unwrap();
     let sample = common::sample();
     std::os::unix::fs::symlink(&sample, dir.path().join("sample.zarr")).unwrap();
@@ -823,7 +823,8 @@ fn the_review_curves_print_one_row_per_dataset_order_and_label_count() {
         "review_curves.sh",
         &[dir.path().as_os_str()],
         &[
-            ("SEEDS", "0".as_ref()),
+            ("SEEDS", "0 1".as_ref()),
+            ("JOBS", "2".as_ref()),
             ("ORDERS", "queue".as_ref()),
             ("BUDGET", "2".as_ref()),
             ("PER_ROUND", "1".as_ref()),
