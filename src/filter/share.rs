@@ -187,6 +187,7 @@ impl ShareEstimate {
     /// return baselines (push-hold-9 rolled out again, seed 1: 0.60 at separation 0.78;
     /// push-hold-7, 0.49-0.63 where 0.175 is expert; docs/RESULTS.md).
     pub fn cap_untrusted(&mut self, cap: f64, trusted_from: f64) {
+        // The cut compared is the one without this cap (a cap from an earlier call is cleared).
         self.untrusted_cap = None;
         self.untrusted_cap = (self.used
             && self.trusted.is_none()

@@ -719,6 +719,12 @@ mod short_decimal_tests {
             return_bound: None,
             untrusted_cap: None,
         };
+        // Where the cut moved from the fit: the fit named first, the reason last.
+        let fit_then = |sentence: &str, end: &str| {
+            sentence.starts_with(
+                "classifiers trained on splits of the fused rank fit the expert share 0.37",
+            ) && sentence.ends_with(end)
+        };
         let used = super::share_sentence(&share);
         assert!(used.starts_with("cut at the expert share 0.37"), "{used}");
         assert!(used.contains("separation 0.88"), "{used}");
@@ -726,9 +732,8 @@ mod short_decimal_tests {
         share.return_bound = Some(0.31);
         let bounded = super::share_sentence(&share);
         assert!(
-            bounded.starts_with(
-                "classifiers trained on splits of the fused rank fit the expert share 0.37"
-            ) && bounded.ends_with(
+            fit_then(
+                &bounded,
                 "alone puts the share lower, at 0.31: the cut is there instead (labels from a review \
                  start there and move it)"
             ),
@@ -738,9 +743,8 @@ mod short_decimal_tests {
         share.untrusted_cap = Some(0.3);
         let capped = super::share_sentence(&share);
         assert!(
-            capped.starts_with(
-                "classifiers trained on splits of the fused rank fit the expert share 0.37"
-            ) && capped.ends_with(
+            fit_then(
+                &capped,
                 "the cut goes no higher than the top 0.3 (labels from a review start there and \
                  move it)"
             ),

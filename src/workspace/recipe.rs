@@ -31,11 +31,12 @@ pub const LIFT_CLASSIFIER_WEIGHT: f64 = 0.25;
 pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 
 /// The default recipe's cap on a push cut whose share check separates too little for the
-/// trusted classifier ([`FilterConfig::max_untrusted_share`]): the top half. Chosen on push-hold-9
-/// rolled out again and push-hold-7 (sets already reported on, then tuning sets;
-/// docs/RESULTS.md), where every untrusted fit above half lay above the truth (0.40 and
-/// 0.175 expert) and cut below the return's baselines; no push fit under the trusted threshold
-/// has been seen above half where the share was.
+/// trusted classifier ([`FilterConfig::max_untrusted_share`]): the top half. Chosen on push-hold-9,
+/// push-hold-7 and push-tune-few rolled out again (sets already reported on, then tuning sets;
+/// docs/RESULTS.md), where every untrusted fit above half lay above the truth (0.40, 0.175
+/// and 0.15 expert) and the cap gained 0.05-0.075 on each run it moved; no push fit under the
+/// trusted threshold has been seen above half where the share was. Held out on push-hold-11:
+/// neutral on the one run it moved.
 pub const PUSH_MAX_UNTRUSTED_SHARE: f64 = 0.5;
 
 /// How far the default lets review labels move the threshold from the share check's cut
