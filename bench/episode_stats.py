@@ -20,6 +20,14 @@ minimum over the last 150 steps and its spread. Behaviour statistics come from t
 |a|, the per-joint spread, the smoothness of the first and last 300 steps, and the share of
 steps at the episode's largest |a| (saturation).
 
+Typicality statistics compare episodes with each other (orientation-free: one policy's
+episodes act alike, a mix of others does not): each episode's behaviour descriptor (per joint
+the mean |a|, the spread of a, the mean |a_t - a_{t-1}|, and the mean |joint velocity|; the
+descriptor of `sift::dataset::behaviour`), every entry standardised over the episodes, and
+minus the mean distance to the 3 nearest other episodes, among all of them and among the top
+half by return (the distance `sift::selection::atypicality` asks by). Printed beside them: the
+AUC inside the top half by return, where the return no longer separates.
+
 Needs numpy, and zarr < 3 with lmdb (the datagen virtual environment has them).
 """
 
@@ -79,6 +87,33 @@ def episodes(path):
         start = end + 1
 
 
+def descriptors(path):
+    """Each episode's behaviour descriptor (as `sift::dataset::behaviour` computes it)."""
+    store = zarr.LMDBStore(path, readonly=True, lock=False)
+    group = zarr.open_group(store, mode="r")
+    actions = group["actions"][:].astype(np.float64)
+    observations = group["observations"]
+    # Joint velocity: the last 9 columns of both TriFinger layouts (97 push, 139 lift).
+    velocity = np.abs(observations[:, observations.shape[1] - 9 :].astype(np.float64))
+    rows, start = [], 0
+    for end in group["episode_ends"][:]:
+        a = actions[start : end + 1]
+        rows.append(np.r_[np.abs(a).mean(0), a.std(0), np.abs(np.diff(a, axis=0)).mean(0),
+                          velocity[start : end + 1].mean(0)])
+        start = end + 1
+    return np.array(rows)
+
+
+def typicality(rows, among, k=3):
+    """Minus the mean distance of each episode to its k nearest other episodes of `among`."""
+    sd = rows.std(0)
+    keep = sd > 1e-9 * np.abs(rows.mean(0))
+    z = (rows[:, keep] - rows[:, keep].mean(0)) / sd[keep]
+    dist = np.sqrt(((z[:, None, :] - z[None, :, :]) ** 2).sum(-1))
+    np.fill_diagonal(dist, np.inf)
+    return -np.sort(dist[:, among], axis=1)[:, :k].mean(1)
+
+
 def report(stem):
     with open(stem + ".labels.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -99,6 +134,15 @@ def report(stem):
         ]
         cells = "  ".join(f"{a:{len(p)}.2f}" for a, p in zip(per, policies))
         print(f"  {name:20s} {auc(list(values[expert]), list(values[~expert])):5.3f}  {corr:+12.2f}  {cells}")
+    rows_d = descriptors(stem + ".zarr")
+    top = returns >= np.median(returns)
+    print(f"  {'typicality':20s}   AUC  AUC in the top half by return ({top.sum()} episodes, {expert[top].sum()} expert)")
+    for name, among in (("typical among all", np.ones(len(rows), bool)), ("typical in top half", top)):
+        values = typicality(rows_d, among)
+        inside = auc(list(values[top & expert]), list(values[top & ~expert]))
+        print(f"  {name:20s} {auc(list(values[expert]), list(values[~expert])):5.3f}  {inside:5.3f}")
+    inside = auc(list(returns[top & expert]), list(returns[top & ~expert]))
+    print(f"  {'return':20s} {auc(list(returns[expert]), list(returns[~expert])):5.3f}  {inside:5.3f}")
 
 
 def main():

@@ -89,36 +89,125 @@ pub fn review_queue(
 /// `queue` (the episodes [`review_queue`] would ask, in its order) with every
 /// [`DISAGREEMENT_EVERY`]-th ask, counted over the whole review (`n_asked` asks were made
 /// before this queue's first), taken instead by the queued episode of the largest
-/// `disagreement` ([`crate::filter::view_disagreement`]; ties by index, non-finite values
-/// last). The cut's neighbourhood is where the threshold is in doubt; an episode far from the
+/// `disagreement` ([`crate::filter::view_disagreement`]; ties by index; a non-finite value is
+/// no evidence, and where none is left the queue's order fills the ask). The cut's neighbourhood is where the threshold is in doubt; an episode far from the
 /// cut that the return and the classifier place at opposite ends is where the rank itself may
 /// be wrong with confidence, and no answer near the cut ever reaches it. Measured against the
 /// queue alone (`sift bench review --order disagree`) and not the app's queue: such a label,
 /// seen by a classifier that did not learn it, lands far from the cut on the wrong side and
 /// pulls the labels' threshold after it (docs/RESULTS.md).
 pub fn with_disagreement_asks(queue: &[usize], disagreement: &[f64], n_asked: usize) -> Vec<usize> {
-    let of = |e: usize| {
-        disagreement
-            .get(e)
-            .copied()
-            .filter(|d| d.is_finite())
+    interleaved_asks(queue, disagreement, n_asked, DISAGREEMENT_EVERY)
+}
+
+/// Every this many asks [`with_atypical_asks`] asks the selected episode least like the rest
+/// of the selection instead of the next one at the cut.
+pub const ATYPICAL_EVERY: usize = 2;
+
+/// How many nearest selected episodes [`atypicality`] averages the distance to.
+pub const ATYPICAL_NEIGHBOURS: usize = 3;
+
+/// How [`with_atypical_asks`] orders the asks, in words.
+pub const ATYPICAL_ASK_RULE: &str = "every second ask, the selected unreviewed episode whose \
+     behaviour (action levels, spread, step changes, joint speeds) is least like its three \
+     nearest selected episodes'";
+
+/// `queue` with every [`ATYPICAL_EVERY`]-th ask (counted over the whole review, `n_asked`
+/// before this queue's first) taken instead by the queued episode of the largest finite
+/// `atypicality` ([`atypicality`] over the selection; ties by index). The expert is one
+/// policy and its episodes act alike; a checkpoint that succeeds as often sits inside the
+/// selection, far from the cut the queue asks at, but apart from the expert's episodes in how
+/// it acts. Once the atypical episodes are asked (the rest are not finite) the queue goes on.
+pub fn with_atypical_asks(queue: &[usize], atypicality: &[f64], n_asked: usize) -> Vec<usize> {
+    interleaved_asks(queue, atypicality, n_asked, ATYPICAL_EVERY)
+}
+
+/// `queue` with every `every`-th ask (counting from `n_asked + 1`) taken instead by the queued
+/// episode of the largest finite `priority` not yet taken (ties by index); when no finite one
+/// is left the queue's order fills the ask.
+fn interleaved_asks(queue: &[usize], priority: &[f64], n_asked: usize, every: usize) -> Vec<usize> {
+    let of = |e: usize| priority.get(e).copied().filter(|d| d.is_finite());
+    let mut by_priority: Vec<usize> = queue.iter().copied().filter(|&e| of(e).is_some()).collect();
+    by_priority.sort_by(|&a, &b| {
+        of(b)
             .unwrap_or(f64::NEG_INFINITY)
-    };
-    let mut by_disagreement = queue.to_vec();
-    by_disagreement.sort_by(|&a, &b| of(b).total_cmp(&of(a)).then(a.cmp(&b)));
+            .total_cmp(&of(a).unwrap_or(f64::NEG_INFINITY))
+            .then(a.cmp(&b))
+    });
     let mut taken = vec![false; queue.iter().max().map_or(0, |&m| m + 1)];
-    let (mut at_cut, mut apart) = (queue.iter(), by_disagreement.iter());
+    let (mut at_cut, mut apart) = (queue.iter(), by_priority.iter());
     let mut out = Vec::with_capacity(queue.len());
     for ask in n_asked + 1..=n_asked + queue.len() {
-        let source = if ask % DISAGREEMENT_EVERY == 0 {
-            &mut apart
+        let next = if every > 0 && ask % every == 0 {
+            apart
+                .find(|&&e| !taken[e])
+                .or_else(|| at_cut.find(|&&e| !taken[e]))
         } else {
-            &mut at_cut
+            at_cut.find(|&&e| !taken[e])
         };
-        if let Some(&e) = source.find(|&&e| !taken[e]) {
+        if let Some(&e) = next {
             taken[e] = true;
             out.push(e);
         }
+    }
+    out
+}
+
+/// How unlike the rest of `among` each episode of `among` behaves: the mean Euclidean distance
+/// from its descriptor ([`crate::dataset::behaviour::behaviour_descriptors`]) to those of its
+/// [`ATYPICAL_NEIGHBOURS`] nearest other episodes of `among`, every entry standardised over all
+/// episodes (an entry that does not vary is left out). NaN outside `among`, and everywhere
+/// when `among` holds fewer than two episodes. `descriptors` are one per episode, all of one
+/// length.
+pub fn atypicality(descriptors: &[Vec<f64>], among: &[bool]) -> Vec<f64> {
+    let n = descriptors.len();
+    let width = descriptors.first().map_or(0, Vec::len);
+    let members: Vec<usize> = (0..n)
+        .filter(|&e| among.get(e).copied().unwrap_or(false))
+        .collect();
+    let mut out = vec![f64::NAN; n];
+    if members.len() < 2 {
+        return out;
+    }
+    let scale: Vec<Option<(f64, f64)>> = (0..width)
+        .map(|j| {
+            let mean = descriptors.iter().map(|d| d[j]).sum::<f64>() / n as f64;
+            let var = descriptors
+                .iter()
+                .map(|d| (d[j] - mean).powi(2))
+                .sum::<f64>()
+                / n as f64;
+            // A constant entry's variance is rounding noise, not spread: left out.
+            let sd = var.sqrt();
+            (sd.is_finite() && sd > 1e-9 * mean.abs()).then_some((mean, sd))
+        })
+        .collect();
+    let standard = |e: usize| -> Vec<f64> {
+        scale
+            .iter()
+            .zip(&descriptors[e])
+            .filter_map(|(s, &v)| s.map(|(mean, sd)| (v - mean) / sd))
+            .collect()
+    };
+    let z: Vec<Vec<f64>> = members.iter().map(|&e| standard(e)).collect();
+    let k = ATYPICAL_NEIGHBOURS.min(members.len() - 1);
+    let mut distances = Vec::with_capacity(members.len());
+    for (i, &e) in members.iter().enumerate() {
+        distances.clear();
+        distances.extend(
+            z.iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, other)| {
+                    z[i].iter()
+                        .zip(other)
+                        .map(|(a, b)| (a - b).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                }),
+        );
+        distances.sort_by(f64::total_cmp);
+        out[e] = distances[..k].iter().sum::<f64>() / k as f64;
     }
     out
 }
@@ -650,7 +739,79 @@ mod tests {
         assert_eq!(top, [11, 3, 10, 4, 5]);
         // Nothing queued, nothing asked; a short disagreement slice counts as no evidence.
         assert!(with_disagreement_asks(&[], &apart, 4).is_empty());
-        assert_eq!(with_disagreement_asks(&[2, 1], &[], 4), [1, 2]);
+        assert_eq!(with_disagreement_asks(&[2, 1], &[], 4), [2, 1]);
+    }
+
+    #[test]
+    fn every_second_ask_goes_to_the_most_atypical_selected_episode() {
+        let queue = [4, 0, 1, 2, 3, 5];
+        // Episodes 3 and 5 are the selection's odd ones out; 4 and 0 are not selected (NaN).
+        let atypical = [f64::NAN, 0.2, 0.1, 2.0, f64::NAN, 1.0];
+        assert_eq!(with_atypical_asks(&queue, &atypical, 0), [4, 3, 0, 5, 1, 2]);
+        // After one ask the first is atypical; once none is left the queue fills the asks.
+        assert_eq!(with_atypical_asks(&queue, &atypical, 1), [3, 4, 5, 0, 1, 2]);
+        assert_eq!(with_atypical_asks(&queue, &[f64::NAN; 6], 0), queue);
+    }
+
+    /// Descriptors of two tight groups: `a` episodes near the origin, `b` near (10, 10).
+    fn two_groups(a: usize, b: usize) -> Vec<Vec<f64>> {
+        (0..a + b)
+            .map(|i| {
+                let jitter = (i % 3) as f64 * 0.1;
+                let centre = if i < a { 0.0 } else { 10.0 };
+                vec![centre + jitter, centre - jitter, 7.0]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn atypicality_marks_the_selections_minority() {
+        // Six alike and two apart, all selected: the two are the most atypical; the constant
+        // third entry is left out (it would divide by zero).
+        let d = two_groups(6, 2);
+        let all = vec![true; 8];
+        let a = atypicality(&d, &all);
+        assert!(a.iter().all(|v| v.is_finite()));
+        let least_typical_of_the_six = a[..6].iter().copied().fold(f64::MIN, f64::max);
+        assert!(
+            a[6] > least_typical_of_the_six && a[7] > least_typical_of_the_six,
+            "{a:?}"
+        );
+        // Only the selection counts: unselected episodes get NaN and are nobody's neighbour.
+        let mut some = all.clone();
+        some[0] = false;
+        some[7] = false;
+        let b = atypicality(&d, &some);
+        assert!(b[0].is_nan() && b[7].is_nan());
+        assert!(b[6] > b[1..6].iter().copied().fold(f64::MIN, f64::max));
+        // Fewer than two to compare: no evidence.
+        let one: Vec<bool> = (0..8).map(|i| i == 3).collect();
+        assert!(atypicality(&d, &one).iter().all(|v| v.is_nan()));
+        assert!(atypicality(&[], &[]).is_empty());
+    }
+
+    proptest::proptest! {
+        /// Atypicality is a distance: finite and >= 0 inside the selection, NaN outside, and
+        /// the same whatever the units of an entry (each is standardised).
+        #[test]
+        fn atypicality_is_a_scale_free_distance(
+            rows in proptest::collection::vec(proptest::collection::vec(-5.0f64..5.0, 3), 2..12),
+            scale in 0.01f64..100.0,
+        ) {
+            let among: Vec<bool> = (0..rows.len()).map(|i| i % 4 != 3).collect();
+            let a = atypicality(&rows, &among);
+            let scaled: Vec<Vec<f64>> =
+                rows.iter().map(|r| vec![r[0] * scale, r[1], r[2]]).collect();
+            let b = atypicality(&scaled, &among);
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                if among[i] && among.iter().filter(|&&m| m).count() >= 2 {
+                    proptest::prop_assert!(x.is_finite() && *x >= 0.0);
+                    proptest::prop_assert!((x - y).abs() <= 1e-6 * (1.0 + x.abs()));
+                } else {
+                    proptest::prop_assert!(x.is_nan() && y.is_nan());
+                }
+            }
+        }
     }
 
     #[test]

@@ -15,7 +15,10 @@ use serde::Serialize;
 
 use sift::dataset::review::Review;
 use sift::filter::{self, ReviewLabels};
-use sift::selection::{Confusion, Overrides, review_centre, review_queue, with_disagreement_asks};
+use sift::selection::{
+    Confusion, Overrides, atypicality, review_centre, review_queue, with_atypical_asks,
+    with_disagreement_asks,
+};
 use sift::workspace::{FilterOptions, OpenRequest, ResultChoice, ReviewChoice, Workspace};
 
 use super::common::DatasetArgs;
@@ -30,6 +33,10 @@ pub enum OrderArg {
     /// The queue with every fifth ask instead the episode whose return and classifier ranks
     /// disagree most (`sift::selection::with_disagreement_asks`; measured, not the app's).
     Disagree,
+    /// The queue with every second ask instead the selected episode that acts least like its
+    /// nearest selected episodes (`sift::selection::with_atypical_asks`; measured, not the
+    /// app's).
+    Atypical,
     /// A seeded random order of the unreviewed episodes (the control).
     Random,
 }
@@ -115,6 +122,8 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
     let n = ws.ds.n_episodes();
     let mut random_order: Vec<usize> = (0..n).collect();
     random_order.shuffle(&mut ChaCha8Rng::seed_from_u64(args.seed ^ 0x0EE1_AB31));
+    let descriptors = (args.order == OrderArg::Atypical)
+        .then(|| sift::dataset::behaviour::behaviour_descriptors(&ws.ds));
     let mut reviewed = Overrides::new();
     let cancel = AtomicBool::new(false);
     let budget = args.budget.min(n);
@@ -172,6 +181,7 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
         let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
         // Only the disagreement order asks by it; without a fused rank there is no second view
         // to disagree with, and the order falls back to the queue alone (said once a round).
+        let atypical = descriptors.as_ref().map(|d| atypicality(d, &selected));
         let disagreement = (args.order == OrderArg::Disagree)
             .then(|| result.view_disagreement(&ws.returns))
             .flatten();
@@ -182,7 +192,7 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
         }
         for _ in 0..ask {
             let next = match args.order {
-                OrderArg::Queue | OrderArg::Disagree => {
+                OrderArg::Queue | OrderArg::Disagree | OrderArg::Atypical => {
                     // The analyst answers one at a time: the queue's centre moves with each.
                     let centre = review_centre(
                         &score,
@@ -192,11 +202,14 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
                         result.labels_prior(),
                     );
                     let queue = review_queue(&score, Some(&uncertainty), centre, &reviewed);
-                    match &disagreement {
-                        Some(apart) => with_disagreement_asks(&queue, apart, reviewed.len())
+                    match (&disagreement, &atypical) {
+                        (Some(apart), _) => with_disagreement_asks(&queue, apart, reviewed.len())
                             .first()
                             .copied(),
-                        None => queue.first().copied(),
+                        (None, Some(odd)) => with_atypical_asks(&queue, odd, reviewed.len())
+                            .first()
+                            .copied(),
+                        (None, None) => queue.first().copied(),
                     }
                 }
                 OrderArg::Random => random_order

@@ -4,6 +4,7 @@
 //! and writer relies on: array lengths agree with each other, episodes tile the transitions in
 //! order, and `timeouts` is true exactly at each episode's last step.
 
+pub mod behaviour;
 pub mod checks;
 pub mod labels;
 pub mod layout;
