@@ -107,11 +107,6 @@ pub const ATYPICAL_EVERY: usize = 2;
 /// How many nearest selected episodes [`atypicality`] averages the distance to.
 pub const ATYPICAL_NEIGHBOURS: usize = 3;
 
-/// How [`with_atypical_asks`] orders the asks, in words.
-pub const ATYPICAL_ASK_RULE: &str = "every second ask, the selected unreviewed episode whose \
-     behaviour (action levels, spread, step changes, joint speeds) is least like its three \
-     nearest selected episodes'";
-
 /// `queue` with every [`ATYPICAL_EVERY`]-th ask (counted over the whole review, `n_asked`
 /// before this queue's first) taken instead by the queued episode of the largest finite
 /// `atypicality` ([`atypicality`] over the selection; ties by index). The expert is one
