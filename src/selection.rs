@@ -90,9 +90,10 @@ pub fn review_queue(
 /// [`DISAGREEMENT_EVERY`]-th ask, counted over the whole review (`n_asked` asks were made
 /// before this queue's first), taken instead by the queued episode of the largest
 /// `disagreement` ([`crate::filter::view_disagreement`]; ties by index; a non-finite value is
-/// no evidence, and where none is left the queue's order fills the ask). The cut's neighbourhood is where the threshold is in doubt; an episode far from the
-/// cut that the return and the classifier place at opposite ends is where the rank itself may
-/// be wrong with confidence, and no answer near the cut ever reaches it. Measured against the
+/// no evidence, and where none is left the queue's order fills the ask). The cut's
+/// neighbourhood is where the threshold is in doubt; an episode far from the cut that the
+/// return and the classifier place at opposite ends is where the rank itself may be wrong with
+/// confidence, and no answer near the cut ever reaches it. Measured against the
 /// queue alone (`sift bench review --order disagree`) and not the app's queue: such a label,
 /// seen by a classifier that did not learn it, lands far from the cut on the wrong side and
 /// pulls the labels' threshold after it (docs/RESULTS.md).
@@ -121,14 +122,12 @@ pub fn with_atypical_asks(queue: &[usize], atypicality: &[f64], n_asked: usize) 
 /// episode of the largest finite `priority` not yet taken (ties by index); when no finite one
 /// is left the queue's order fills the ask.
 fn interleaved_asks(queue: &[usize], priority: &[f64], n_asked: usize, every: usize) -> Vec<usize> {
-    let of = |e: usize| priority.get(e).copied().filter(|d| d.is_finite());
-    let mut by_priority: Vec<usize> = queue.iter().copied().filter(|&e| of(e).is_some()).collect();
-    by_priority.sort_by(|&a, &b| {
-        of(b)
-            .unwrap_or(f64::NEG_INFINITY)
-            .total_cmp(&of(a).unwrap_or(f64::NEG_INFINITY))
-            .then(a.cmp(&b))
-    });
+    let mut ranked: Vec<(f64, usize)> = queue
+        .iter()
+        .filter_map(|&e| priority.get(e).filter(|p| p.is_finite()).map(|&p| (p, e)))
+        .collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let by_priority: Vec<usize> = ranked.into_iter().map(|(_, e)| e).collect();
     let mut taken = vec![false; queue.iter().max().map_or(0, |&m| m + 1)];
     let (mut at_cut, mut apart) = (queue.iter(), by_priority.iter());
     let mut out = Vec::with_capacity(queue.len());

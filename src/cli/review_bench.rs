@@ -179,9 +179,10 @@ pub fn run(args: &ReviewBenchArgs) -> Result<ExitCode> {
             .map(|e| e.statistic(result.statistic))
             .collect();
         let uncertainty: Vec<f64> = result.episodes.iter().map(|e| e.uncertainty).collect();
+        // Only the atypical order asks by it, against this round's selection.
+        let atypical = descriptors.as_ref().map(|d| atypicality(d, &selected));
         // Only the disagreement order asks by it; without a fused rank there is no second view
         // to disagree with, and the order falls back to the queue alone (said once a round).
-        let atypical = descriptors.as_ref().map(|d| atypicality(d, &selected));
         let disagreement = (args.order == OrderArg::Disagree)
             .then(|| result.view_disagreement(&ws.returns))
             .flatten();
