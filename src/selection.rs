@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::dataset::behaviour::neighbour_distances;
 pub use crate::filter::SelectionEntry;
 use crate::filter::Statistic;
 use crate::filter::fusion::ThresholdPrior;
@@ -106,7 +107,7 @@ pub fn with_disagreement_asks(queue: &[usize], disagreement: &[f64], n_asked: us
 pub const ATYPICAL_EVERY: usize = 2;
 
 /// How many nearest selected episodes [`atypicality`] averages the distance to.
-pub const ATYPICAL_NEIGHBOURS: usize = 3;
+pub const ATYPICAL_NEIGHBOURS: usize = crate::dataset::behaviour::NEIGHBOURS;
 
 /// `queue` with every [`ATYPICAL_EVERY`]-th ask (counted over the whole review, `n_asked`
 /// before this queue's first) taken instead by the queued episode of the largest finite
@@ -154,54 +155,11 @@ fn interleaved_asks(queue: &[usize], priority: &[f64], n_asked: usize, every: us
 /// when `among` holds fewer than two episodes. `descriptors` are one per episode, all of one
 /// length.
 pub fn atypicality(descriptors: &[Vec<f64>], among: &[bool]) -> Vec<f64> {
-    let n = descriptors.len();
-    let width = descriptors.first().map_or(0, Vec::len);
-    let members: Vec<usize> = (0..n)
-        .filter(|&e| among.get(e).copied().unwrap_or(false))
-        .collect();
-    let mut out = vec![f64::NAN; n];
-    if members.len() < 2 {
-        return out;
-    }
-    let scale: Vec<Option<(f64, f64)>> = (0..width)
-        .map(|j| {
-            let mean = descriptors.iter().map(|d| d[j]).sum::<f64>() / n as f64;
-            let var = descriptors
-                .iter()
-                .map(|d| (d[j] - mean).powi(2))
-                .sum::<f64>()
-                / n as f64;
-            // A constant entry's variance is rounding noise, not spread: left out.
-            let sd = var.sqrt();
-            (sd.is_finite() && sd > 1e-9 * mean.abs()).then_some((mean, sd))
-        })
-        .collect();
-    let standard = |e: usize| -> Vec<f64> {
-        scale
-            .iter()
-            .zip(&descriptors[e])
-            .filter_map(|(s, &v)| s.map(|(mean, sd)| (v - mean) / sd))
-            .collect()
-    };
-    let z: Vec<Vec<f64>> = members.iter().map(|&e| standard(e)).collect();
-    let k = ATYPICAL_NEIGHBOURS.min(members.len() - 1);
-    let mut distances = Vec::with_capacity(members.len());
-    for (i, &e) in members.iter().enumerate() {
-        distances.clear();
-        distances.extend(
-            z.iter()
-                .enumerate()
-                .filter(|&(j, _)| j != i)
-                .map(|(_, other)| {
-                    z[i].iter()
-                        .zip(other)
-                        .map(|(a, b)| (a - b).powi(2))
-                        .sum::<f64>()
-                        .sqrt()
-                }),
-        );
-        distances.sort_by(f64::total_cmp);
-        out[e] = distances[..k].iter().sum::<f64>() / k as f64;
+    let mut out = neighbour_distances(descriptors, among, ATYPICAL_NEIGHBOURS);
+    for (e, d) in out.iter_mut().enumerate() {
+        if !among.get(e).copied().unwrap_or(false) {
+            *d = f64::NAN;
+        }
     }
     out
 }

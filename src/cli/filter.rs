@@ -370,9 +370,17 @@ pub fn run(args: &FilterArgs) -> Result<ExitCode> {
         super::common::overwrite(args.output.force),
     )?;
     let n_selected = result.episodes.iter().filter(|e| e.selected).count();
-    let statistic = match result.fused_classifier_weight() {
-        Some(w) => format!("fused rank: return x {:.2} + classifier x {w:.2}", 1.0 - w),
-        None => result.statistic.label().to_string(),
+    let statistic = match (
+        result.fused_classifier_weight(),
+        result.fused_typicality_weight(),
+    ) {
+        (Some(w), Some(t)) => format!(
+            "fused rank: (return x {:.2} + classifier x {w:.2}) x {:.2} + behaviour typicality x {t:.2}",
+            1.0 - w,
+            1.0 - t
+        ),
+        (Some(w), None) => format!("fused rank: return x {:.2} + classifier x {w:.2}", 1.0 - w),
+        (None, _) => result.statistic.label().to_string(),
     };
     outln!(
         "{}: {} of {} episodes selected at theta_conf {} ({}) after {} turns; wrote {}",

@@ -464,6 +464,14 @@ pub struct FilterConfig {
     /// it existed: `None`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub labels_prior_sd: Option<f64>,
+    /// With `final_fusion`, where the run does not trust its classifier (the share check did
+    /// not raise its weight: [`TrustedClassifier`]), the weight in [0, 1] of how typically
+    /// each episode behaves of the fused rank's top half, counted beside the rank itself
+    /// ([`crate::filter::fusion::with_typicality`]) in the rank the cut goes on, labels or not;
+    /// the cut's quantile is where it would be without. `None` (or 0): return and classifier
+    /// alone. Files written before it existed: `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub typicality_weight: Option<f64>,
     /// Random seed of everything (initialisation, sampling).
     pub seed: u64,
     /// Arithmetic of the classifier's matrix products (bf16 operands on AMX, f32 sums; results
@@ -515,6 +523,7 @@ impl FilterConfig {
             share_beyond_candidates: false,
             max_untrusted_share: None,
             labels_prior_sd: None,
+            typicality_weight: None,
             seed: 0,
             precision: Precision::Bf16,
         }

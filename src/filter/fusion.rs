@@ -158,6 +158,31 @@ pub fn weighted_fused_quantiles(
     quantiles(&sum)
 }
 
+/// `fused` (quantiles, higher = more expert-like) with how typically each episode behaves
+/// counted `weight` in [0, 1] and the rank itself `1 - weight`, as a quantile again: the sum
+/// of the two rank scores ([`rank_scores`]), `typical_distance` entering negated (a smaller
+/// distance to the rank's top half ranks higher; the caller measures it:
+/// [`crate::dataset::behaviour::neighbour_distances`]). Why a third view: on push a weak
+/// checkpoint as good as the expert by return and success is invisible to the return, and
+/// on 40-120 episodes the classifier tells it apart only weakly, but its episodes act alike
+/// and unlike the expert's (docs/RESULTS.md, "Behaviour typicality in the push rank").
+/// `fused` unchanged where `weight` is 0 or a distance is not finite.
+pub fn with_typicality(fused: &[f64], typical_distance: &[f64], weight: f64) -> Vec<f64> {
+    if weight <= 0.0
+        || typical_distance.len() != fused.len()
+        || typical_distance.iter().any(|d| !d.is_finite())
+    {
+        return fused.to_vec();
+    }
+    let typical: Vec<f64> = typical_distance.iter().map(|d| -d).collect();
+    let sum: Vec<f64> = rank_scores(fused)
+        .iter()
+        .zip(rank_scores(&typical))
+        .map(|(f, t)| (1.0 - weight) * f + weight * t)
+        .collect();
+    quantiles(&sum)
+}
+
 /// The classifier's weight of the unreviewed fusion.
 pub const EQUAL_WEIGHT: f64 = 0.5;
 
@@ -378,6 +403,18 @@ pub fn calibrate_posterior(
     prior: Option<ThresholdPrior>,
 ) -> Calibration {
     let q = weighted_fused_quantiles(returns, classifier, weight);
+    calibrate_on(&q, reviewed, weight, prior)
+}
+
+/// [`calibrate_posterior`] on fused quantiles `q` made already (at `weight`, which the
+/// calibration records): where the rank counts more than the return and the classifier
+/// ([`with_typicality`]).
+pub fn calibrate_on(
+    q: &[f64],
+    reviewed: &[(usize, bool)],
+    weight: f64,
+    prior: Option<ThresholdPrior>,
+) -> Calibration {
     let ranks: Vec<(f64, bool)> = reviewed
         .iter()
         .filter_map(|&(e, x)| Some((*q.get(e)?, x)))
@@ -533,6 +570,39 @@ mod tests {
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn typicality_lifts_the_typical_and_keeps_the_quantiles() {
+        // Eight episodes in rank order; the two at the top behave unlike the rest.
+        let fused = quantiles(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        let distance = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 5.0, 5.0];
+        let q = with_typicality(&fused, &distance, 0.25);
+        // The same quantiles, so a cut keeps its count; only the order changes.
+        let mut sorted = q.clone();
+        sorted.sort_by(f64::total_cmp);
+        let mut expected = fused.clone();
+        expected.sort_by(f64::total_cmp);
+        assert_eq!(sorted, expected);
+        // The typical sixth episode now outranks the atypical seventh; the top one stays first
+        // (the rank counts three times as much).
+        assert!(q[5] > q[6], "{q:?}");
+        assert_eq!(q[7], fused[7]);
+        // Weight 0, a missing or a non-finite distance: the rank as it was.
+        assert_eq!(with_typicality(&fused, &distance, 0.0), fused);
+        assert_eq!(with_typicality(&fused, &distance[..4], 0.25), fused);
+        let mut broken = distance;
+        broken[2] = f64::NAN;
+        assert_eq!(with_typicality(&fused, &broken, 0.25), fused);
+        // The calibration on ranks made already is the one that makes them.
+        let returns = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
+        let classifier = [0.1, 0.3, 0.2, 0.5, 0.4, 0.7, 0.6, 0.9];
+        let reviewed = [(1, false), (6, true)];
+        let made = weighted_fused_quantiles(&returns, &classifier, 0.7);
+        assert_eq!(
+            calibrate_posterior(&returns, &classifier, &reviewed, 0.7, None),
+            calibrate_on(&made, &reviewed, 0.7, None)
+        );
+    }
 
     #[test]
     fn auc_counts_ties_half_and_handles_one_class() {

@@ -12,14 +12,15 @@ use super::config::{
     FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold, TrustedClassifier,
 };
 use super::fusion::{
-    Calibration, Fit, ThresholdPrior, ViewSeparation, auc, calibrate_posterior, rank_scores,
-    standardise, weighted_fused_quantiles,
+    Calibration, Fit, ThresholdPrior, ViewSeparation, auc, calibrate_on, rank_scores, standardise,
+    weighted_fused_quantiles, with_typicality,
 };
 use super::share::{
     CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share,
     peak_share_at_most, refined_share,
 };
 use crate::dataset::Dataset;
+use crate::dataset::behaviour::{NEIGHBOURS, behaviour_descriptors, neighbour_distances};
 use crate::dataset::stats::episode_stats;
 use crate::error::{Result, SiftError};
 use crate::nn::{Adam, AdamConfig, ConcatNet, MlpSpec, Mode, loss};
@@ -109,6 +110,11 @@ pub struct EpisodeScore {
     /// written before it existed: 0.
     #[serde(default)]
     pub uncertainty: f64,
+    /// Where the fused rank counts behaviour ([`FilterConfig::typicality_weight`]): the mean
+    /// distance of the episode's behaviour descriptor, standardised, to its nearest episodes
+    /// of the rank's top half (smaller = more typical; ranked as minus it). Absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub typical_distance: Option<f64>,
     /// Whether the final turn selected it.
     pub selected: bool,
     /// Whether an analyst reviewed it (then `selected` is their label, whatever the scores).
@@ -193,6 +199,15 @@ impl FilterResult {
                 .or(trusted)
                 .unwrap_or(self.config.classifier_weight)
         })
+    }
+
+    /// The weight behaviour typicality had in the fused rank this result selected by
+    /// ([`FilterConfig::typicality_weight`]): `None` where it was not counted (another
+    /// statistic, a trusted classifier, a config without it).
+    pub fn fused_typicality_weight(&self) -> Option<f64> {
+        let counted = self.statistic == Statistic::Fused
+            && self.episodes.iter().any(|e| e.typical_distance.is_some());
+        self.config.typicality_weight.filter(|_| counted)
     }
 
     /// Where labels would start this result's threshold from (what the filter retrained with
@@ -538,6 +553,7 @@ fn episode_scores(ds: &Dataset, p: &[f32]) -> Vec<EpisodeScore> {
                 p10,
                 fused: None,
                 uncertainty: 0.0,
+                typical_distance: None,
                 selected: false,
                 reviewed: false,
             }
@@ -948,6 +964,36 @@ fn set_fused(scores: &mut [EpisodeScore], returns: &[f64], classifier_weight: f6
     }
 }
 
+/// Each episode's distance in behaviour to the top half of the fused rank `fused`
+/// ([`neighbour_distances`] to the [`NEIGHBOURS`] nearest of its episodes), where the config
+/// counts typicality, the run does not trust its classifier (`trusted`: the share check
+/// raised its weight) and the descriptors were made. A trusted classifier already tells the
+/// near-expert checkpoint apart better than behaviour does; on the push sets measured the third
+/// view cost there (docs/RESULTS.md).
+fn typicality_distances(
+    config: &FilterConfig,
+    trusted: bool,
+    descriptors: &[Vec<f64>],
+    fused: &[f64],
+) -> Option<Vec<f64>> {
+    config.typicality_weight.filter(|&w| w > 0.0)?;
+    if trusted || descriptors.len() != fused.len() {
+        return None;
+    }
+    let top_half: Vec<bool> = fused.iter().map(|&q| q >= FUSION_THETA).collect();
+    let d = neighbour_distances(descriptors, &top_half, NEIGHBOURS);
+    d.iter().all(|v| v.is_finite()).then_some(d)
+}
+
+/// `fused` with typicality counted at the config's weight ([`with_typicality`]); unchanged
+/// without distances.
+fn typicality_rank(config: &FilterConfig, fused: &[f64], distances: Option<&[f64]>) -> Vec<f64> {
+    match (config.typicality_weight, distances) {
+        (Some(w), Some(d)) => with_typicality(fused, d, w),
+        _ => fused.to_vec(),
+    }
+}
+
 /// The share check of a run's fused rank ([`super::share`]): the expert share its classifiers
 /// learn best, and the weight the rank it cuts is at. That is the recipe's, unless `trusted`
 /// says the classifier earned more (it separates the rank's splits well enough and, where the
@@ -1055,13 +1101,17 @@ fn set_uncertainty(
     member_scores: &[Vec<EpisodeScore>],
     returns: &[f64],
     (statistic, theta): (Statistic, f64),
-    classifier_weight: f64,
+    (classifier_weight, typicality): (f64, Option<(&FilterConfig, &[f64])>),
 ) -> f64 {
     let per_model: Vec<Vec<f64>> = member_scores
         .iter()
         .map(|m| match statistic {
             Statistic::Fused => {
-                weighted_fused_quantiles(returns, &classifier_view(m), classifier_weight)
+                let q = weighted_fused_quantiles(returns, &classifier_view(m), classifier_weight);
+                match typicality {
+                    Some((config, d)) => typicality_rank(config, &q, Some(d)),
+                    None => q,
+                }
             }
             _ => m.iter().map(|s| s.statistic(statistic)).collect(),
         })
@@ -1535,7 +1585,7 @@ fn run_on_pool(
                 &recent_models,
                 &returns,
                 (config.statistic, theta),
-                config.classifier_weight,
+                (config.classifier_weight, None),
             );
             if let Some(first) = &mut first_turn {
                 first.clone_from(&scores);
@@ -1547,7 +1597,7 @@ fn run_on_pool(
             &recent_models,
             &returns,
             (config.statistic, theta),
-            config.classifier_weight,
+            (config.classifier_weight, None),
         );
         if first_turn.is_none() {
             first_turn = Some(scores.clone());
@@ -1622,6 +1672,12 @@ fn run_on_pool(
         statistic = Statistic::Fused;
         theta = FUSION_THETA;
         let mut weight = config.classifier_weight;
+        // Behaviour descriptors only where the config counts them (one pass over the rows).
+        let descriptors = match config.typicality_weight {
+            Some(w) if w > 0.0 => behaviour_descriptors(ds),
+            _ => Vec::new(),
+        };
+        let mut typical_distance = None;
         if !review.labels.is_empty() {
             // The labels choose how much the classifier counts and where the boundary runs.
             let reviewed: Vec<(usize, bool)> =
@@ -1673,15 +1729,18 @@ fn run_on_pool(
                 }
                 _ => (config.classifier_weight, None),
             };
-            let c = calibrate_posterior(&returns, &view, &reviewed, recipe_weight, prior);
+            // The ranks the threshold is chosen on (the reviewed episodes select themselves
+            // whatever their rank; the others keep the run's own view), behaviour counted as
+            // without labels.
+            let labelled = weighted_fused_quantiles(&returns, &view, recipe_weight);
+            // The trusted weight is the one way the recipe's changes.
+            let trusted = recipe_weight != config.classifier_weight;
+            typical_distance = typicality_distances(config, trusted, &descriptors, &labelled);
+            let labelled = typicality_rank(config, &labelled, typical_distance.as_deref());
+            let c = calibrate_on(&labelled, &reviewed, recipe_weight, prior);
             weight = c.classifier_weight;
             theta = c.theta;
-            // The ranks the threshold was chosen on (the reviewed episodes select themselves
-            // whatever their rank; the others keep the run's own view).
-            for (s, q) in scores
-                .iter_mut()
-                .zip(weighted_fused_quantiles(&returns, &view, weight))
-            {
+            for (s, q) in scores.iter_mut().zip(labelled) {
                 s.fused = Some(q);
             }
             calibration = Some(c);
@@ -1706,12 +1765,28 @@ fn run_on_pool(
             }
             share_estimate = Some(estimate);
         }
+        if review.labels.is_empty() {
+            let fused: Vec<f64> = scores.iter().map(|s| s.fused.unwrap_or(0.0)).collect();
+            let trusted = share_estimate
+                .as_ref()
+                .is_some_and(|e| e.classifier_weight.is_some());
+            typical_distance = typicality_distances(config, trusted, &descriptors, &fused);
+            let ranked = typicality_rank(config, &fused, typical_distance.as_deref());
+            for (s, q) in scores.iter_mut().zip(ranked) {
+                s.fused = Some(q);
+            }
+        }
+        if let Some(d) = &typical_distance {
+            for (s, &d) in scores.iter_mut().zip(d) {
+                s.typical_distance = Some(d);
+            }
+        }
         stability = set_uncertainty(
             &mut scores,
             &recent_models,
             &returns,
             (statistic, theta),
-            weight,
+            (weight, typical_distance.as_deref().map(|d| (config, d))),
         );
         for s in &mut scores {
             s.selected = s.statistic(statistic) >= theta;
@@ -1827,6 +1902,7 @@ mod tests {
             p10: p / 2.0,
             fused: None,
             uncertainty: 0.0,
+            typical_distance: None,
             selected: false,
             reviewed: false,
         };
@@ -2376,6 +2452,58 @@ mod tests {
             .result;
         assert!(plain.diagnostics.unwrap().share.is_none());
         assert_eq!(plain.theta_conf, 0.5);
+    }
+
+    #[test]
+    fn an_untrusted_rank_counts_behaviour_and_keeps_its_cut() {
+        let (ds, _) = by_construction();
+        let plain_config = FilterConfig {
+            estimate_share: true,
+            ..fusion_config()
+        };
+        let config = FilterConfig {
+            typicality_weight: Some(0.25),
+            ..plain_config.clone()
+        };
+        let go = |config: &FilterConfig, labels: &[(usize, bool)]| {
+            run_reviewed(
+                &ds,
+                config,
+                &review(labels),
+                &AtomicBool::new(false),
+                &mut |_| {},
+            )
+            .unwrap()
+            .result
+        };
+        let plain = go(&plain_config, &[]);
+        let counted = go(&config, &[]);
+        assert_eq!(plain.fused_typicality_weight(), None);
+        assert!(plain.episodes.iter().all(|e| e.typical_distance.is_none()));
+        assert_eq!(counted.fused_typicality_weight(), Some(0.25));
+        for e in &counted.episodes {
+            let d = e.typical_distance.unwrap();
+            assert!(d.is_finite() && d >= 0.0, "{e:?}");
+            assert_eq!(e.selected, e.fused.unwrap() >= counted.theta_conf, "{e:?}");
+            assert!(e.uncertainty.is_finite() && e.uncertainty >= 0.0, "{e:?}");
+        }
+        // The same check, the same cut, as many selected: behaviour reorders, it does not
+        // move the share.
+        assert_eq!(counted.theta_conf, plain.theta_conf);
+        let n = |r: &FilterResult| r.episodes.iter().filter(|e| e.selected).count();
+        assert_eq!(n(&counted), n(&plain));
+        // A classifier the check trusts is not second-guessed.
+        let trusted_config = FilterConfig {
+            trusted_classifier: trusted(0.5, (false, false), (true, false)),
+            ..config.clone()
+        };
+        let t = go(&trusted_config, &[]);
+        assert_eq!(t.fused_classifier_weight(), Some(1.0));
+        assert_eq!(t.fused_typicality_weight(), None);
+        // With labels behaviour counts as without, and the labels still decide their own.
+        let labelled = go(&config, &[(0, true), (1, false)]);
+        assert_eq!(labelled.fused_typicality_weight(), Some(0.25));
+        assert!(labelled.episodes[0].selected && !labelled.episodes[1].selected);
     }
 
     #[test]

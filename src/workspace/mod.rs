@@ -31,7 +31,8 @@ use crate::selection::{EpisodeColumns, Overrides, RankingQuality, ScoreAxis};
 
 pub use recipe::{
     FilterOptions, LIFT_CLASSIFIER_WEIGHT, NegativeKinds, PUSH_MAX_UNTRUSTED_SHARE,
-    PUSH_TRUSTED_CLASSIFIER, ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice, ThresholdChoice,
+    PUSH_TRUSTED_CLASSIFIER, PUSH_TYPICALITY_WEIGHT, ROBUST_MAX_STEPS_PER_TURN, Recipe, SeedChoice,
+    ThresholdChoice,
 };
 
 /// Which result file opens with a dataset.

@@ -39,6 +39,14 @@ pub const ROBUST_MAX_STEPS_PER_TURN: usize = 2_000;
 /// neutral on the one run it moved.
 pub const PUSH_MAX_UNTRUSTED_SHARE: f64 = 0.5;
 
+/// The default recipe's weight of behaviour typicality in a push rank whose classifier is not
+/// trusted ([`FilterConfig::typicality_weight`]). Chosen on push-tune-typ (new), push-hold-11
+/// and push-tune-cover rolled out again, push-sim-mixed-dev and the built-in sample (tuning
+/// sets; docs/RESULTS.md, "Behaviour typicality in the push rank"): 0.2-0.33 moved the same
+/// runs the same way, gaining 0.05-0.10 on every push-hold-11 run (where the default was below
+/// the top half) and losing 0.05 on one push-tune-typ run; on trusted runs it cost.
+pub const PUSH_TYPICALITY_WEIGHT: f64 = 0.25;
+
 /// How far the default lets review labels move the threshold from the share check's cut
 /// ([`FilterConfig::labels_prior_sd`]), in fused quantile: one step of the check's candidate
 /// shares, about what five labels at the cut say on their own (docs/RESULTS.md: labels that
@@ -173,6 +181,9 @@ impl Recipe {
                 // mixture bounds the cut instead.
                 config.max_untrusted_share =
                     (task == Task::Push).then_some(PUSH_MAX_UNTRUSTED_SHARE);
+                // Measured on push, where a checkpoint as good as the expert hides from the
+                // return; on lift typicality ranked below the return everywhere.
+                config.typicality_weight = (task == Task::Push).then_some(PUSH_TYPICALITY_WEIGHT);
             }
             Recipe::Sift => {
                 config.statistic = Statistic::Min;
@@ -473,7 +484,13 @@ mod tests {
             Recipe::Paper.config(Task::Push),
         ] {
             assert_eq!(config.max_untrusted_share, None);
+            // Behaviour typicality, like the cap, on the push default only.
+            assert_eq!(config.typicality_weight, None);
         }
+        assert_eq!(
+            Recipe::Robust.config(Task::Push).typicality_weight,
+            Some(PUSH_TYPICALITY_WEIGHT)
+        );
         assert!(!Recipe::Sift.config(Task::Push).estimate_share);
         // Labels start from the measured share in the default only.
         for task in [Task::Push, Task::Lift, Task::Generic] {
