@@ -77,6 +77,8 @@ pub enum SortColumn {
     Fused,
     /// The spread of the selection statistic over the classifiers.
     Uncertainty,
+    /// The distance in behaviour to the fused rank's top half.
+    Typical,
     /// Policy label.
     Label,
     /// Selected.
@@ -565,6 +567,7 @@ impl AppState {
                 SortColumn::Min => (f64_key(data.confidence_min.as_ref(), i), String::new()),
                 SortColumn::Fused => (f64_key(data.confidence_fused.as_ref(), i), String::new()),
                 SortColumn::Uncertainty => (f64_key(data.uncertainty.as_ref(), i), String::new()),
+                SortColumn::Typical => (f64_key(data.typical_distance.as_ref(), i), String::new()),
                 SortColumn::Label => (
                     0.0,
                     data.policy

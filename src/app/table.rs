@@ -40,7 +40,7 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .sense(egui::Sense::click())
         .cell_layout(egui::Layout::left_to_right(egui::Align::Center))
         .column(Column::exact(52.0))
-        .column(Column::exact(96.0))
+        .column(Column::exact(84.0))
         .column(Column::exact(70.0))
         .column(Column::exact(52.0))
         .column(Column::exact(60.0))
@@ -48,7 +48,8 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
         .column(Column::exact(60.0))
         .column(Column::exact(70.0))
         .column(Column::exact(84.0))
-        .column(Column::initial(110.0).at_least(60.0))
+        .column(Column::exact(66.0))
+        .column(Column::initial(100.0).at_least(60.0))
         .column(Column::remainder().at_least(64.0))
         .min_scrolled_height(0.0);
     if let Some(e) = scroll_to
@@ -68,6 +69,7 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                 (SortColumn::Min, "min p"),
                 (SortColumn::Fused, "fused"),
                 (SortColumn::Uncertainty, "uncertainty"),
+                (SortColumn::Typical, "behaviour"),
                 (SortColumn::Label, "label"),
                 (SortColumn::Selected, "selected"),
             ];
@@ -150,6 +152,17 @@ pub fn table_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
                         Some(u) => ui
                             .label(format!("{:.3}", u[e]))
                             .on_hover_text("The spread of the selection statistic over the classifiers that scored the episode"),
+                        None => ui.weak("–"),
+                    };
+                });
+                row.col(|ui| {
+                    match data.typical_distance.as_ref() {
+                        Some(d) => ui.label(format!("{:.2}", d[e])).on_hover_text(
+                            "How far the episode acts from its nearest episodes of the fused \
+                             rank's top half (standardised torques, their spread and changes, \
+                             joint speeds; smaller = more typical): the push rank counts it \
+                             where the classifier is not trusted",
+                        ),
                         None => ui.weak("–"),
                     };
                 });

@@ -737,8 +737,27 @@ fn the_default_recipe_shows_its_fused_rank_uncertainty_and_diagnostics() {
         "{u:?}"
     );
     assert!(data.filter.as_ref().unwrap().diagnostics.is_some());
-    // The diagnostics under the threshold, the columns in the table.
+    // The diagnostics under the threshold, the columns in the table: the behaviour column
+    // holds the distances where the push rank counted them (a run that trusted its classifier
+    // did not). Clicked before the uncertainty column, whose hover text would cover it.
     h.get_by_label("Without labels");
+    let data = h.state().state.data.as_ref().unwrap();
+    let counted = data
+        .filter
+        .as_ref()
+        .unwrap()
+        .fused_typicality_weight()
+        .is_some();
+    assert_eq!(data.typical_distance.is_some(), counted);
+    if let Some(d) = &data.typical_distance {
+        assert!(d.iter().all(|v| v.is_finite() && *v >= 0.0), "{d:?}");
+    }
+    h.get_by_label("behaviour").click();
+    h.run_steps(2);
+    assert_eq!(
+        h.state().state.table.sort,
+        super::state::SortColumn::Typical
+    );
     h.get_by_label("uncertainty").click();
     h.run_steps(2);
     let app = h.state();

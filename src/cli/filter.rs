@@ -79,7 +79,10 @@ pub enum RecipeArg {
     /// its classifiers measure where they separate the classes (on push at the nearest
     /// candidate where the fit lies beyond the 0.2-0.8 they measure, and no higher than the
     /// top half where they separate under 0.85; on lift no higher than the share a two-class
-    /// mixture of the return alone puts on the experts), the top half otherwise.
+    /// mixture of the return alone puts on the experts), the top half otherwise. On push,
+    /// where the classifier is not trusted, the rank that is cut also counts (x 0.25) how
+    /// typically each episode acts of the rank's top half (behaviour typicality: torque
+    /// levels, spread and changes, joint speeds), which sees a checkpoint the return cannot.
     /// Above both return baselines on most push and lift sets measured, not all: not where a
     /// weak checkpoint returns as much as the expert on 40 episodes (docs/RESULTS.md).
     Robust,

@@ -133,6 +133,10 @@ pub struct Workspace {
     /// The spread of the selection statistic over the classifiers that scored each episode
     /// (filter results only; 0 where one classifier did).
     pub uncertainty: Option<Vec<f64>>,
+    /// Each episode's distance in behaviour to the fused rank's top half, where the result's
+    /// rank counted it ([`crate::filter::EpisodeScore::typical_distance`]; smaller = more
+    /// typical).
+    pub typical_distance: Option<Vec<f64>>,
     /// How well the confidence ranks the labelled experts (when both exist), with the best
     /// threshold in hindsight. Follows `confidence` (see [`Workspace::refresh_ranking`]).
     pub ranking: Option<RankingQuality>,
@@ -200,6 +204,7 @@ impl Workspace {
             confidence_p10: None,
             confidence_fused: None,
             uncertainty: None,
+            typical_distance: None,
             ranking: None,
             step_probabilities: None,
             filter: None,
@@ -258,6 +263,7 @@ impl Workspace {
                 self.confidence_p10 = None;
                 self.confidence_fused = None;
                 self.uncertainty = None;
+                self.typical_distance = None;
                 self.step_probabilities = None;
                 self.filter = None;
             }
@@ -304,6 +310,10 @@ impl Workspace {
             .all(|e| e.fused.is_some())
             .then(|| column(|e| e.fused.unwrap_or(f64::NAN)));
         self.uncertainty = Some(column(|e| e.uncertainty));
+        self.typical_distance = episodes
+            .iter()
+            .all(|e| e.typical_distance.is_some())
+            .then(|| column(|e| e.typical_distance.unwrap_or(f64::NAN)));
         self.set_statistic(self.statistic);
     }
 

@@ -44,7 +44,9 @@ pub const PUSH_MAX_UNTRUSTED_SHARE: f64 = 0.5;
 /// and push-tune-cover rolled out again, push-sim-mixed-dev and the built-in sample (tuning
 /// sets; docs/RESULTS.md, "Behaviour typicality in the push rank"): 0.2-0.33 moved the same
 /// runs the same way, gaining 0.05-0.10 on every push-hold-11 run (where the default was below
-/// the top half) and losing 0.05 on one push-tune-typ run; on trusted runs it cost.
+/// the top half) and losing 0.05 on one push-tune-typ run; on trusted runs it would have cost
+/// 0.017 a run. Held out on push-hold-13 and push-hold-14: one run of four lower by 0.05, the
+/// rest unchanged, both sets above both return baselines.
 pub const PUSH_TYPICALITY_WEIGHT: f64 = 0.25;
 
 /// How far the default lets review labels move the threshold from the share check's cut
