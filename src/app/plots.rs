@@ -224,7 +224,13 @@ pub fn scatter_ui(ui: &mut Ui, state: &AppState, out: &mut Commands) {
     let focus = state.playback.episode;
     let response = Plot::new("scatter")
         .legend(Legend::default().position(egui_plot::Corner::RightBottom))
-        .x_axis_label(data.statistic.label())
+        .x_axis_label(
+            if data.statistic == Statistic::Fused && data.typical_distance.is_some() {
+                "fused rank (return + classifier, + behaviour)"
+            } else {
+                data.statistic.label()
+            },
+        )
         .x_axis_formatter(move |mark, _| axis_tick(axis, mark.value))
         .x_grid_spacer(axis_grid(axis))
         .y_axis_label("return")
