@@ -964,34 +964,23 @@ fn set_fused(scores: &mut [EpisodeScore], returns: &[f64], classifier_weight: f6
     }
 }
 
-/// Each episode's distance in behaviour to the top half of the fused rank `fused`
-/// ([`neighbour_distances`] to the [`NEIGHBOURS`] nearest of its episodes), where the config
-/// counts typicality, the run does not trust its classifier (`trusted`: the share check
-/// raised its weight) and the descriptors were made. A trusted classifier already tells the
-/// near-expert checkpoint apart better than behaviour does; on the push sets measured the third
-/// view cost there (docs/RESULTS.md).
-fn typicality_distances(
+/// Behaviour typicality as the config counts it: its weight and each episode's distance in
+/// behaviour to the top half of the fused rank `fused` ([`neighbour_distances`] to the
+/// [`NEIGHBOURS`] nearest of its episodes), where the config asks and the run does not trust
+/// its classifier (`trusted`: the share check raised its weight). A trusted classifier already
+/// tells the near-expert checkpoint apart better than behaviour does; on the push sets
+/// measured the third view cost there (docs/RESULTS.md). The descriptors (one pass over the
+/// rows) are made only then.
+fn typicality(
+    ds: &Dataset,
     config: &FilterConfig,
     trusted: bool,
-    descriptors: &[Vec<f64>],
     fused: &[f64],
-) -> Option<Vec<f64>> {
-    config.typicality_weight.filter(|&w| w > 0.0)?;
-    if trusted || descriptors.len() != fused.len() {
-        return None;
-    }
+) -> Option<(f64, Vec<f64>)> {
+    let weight = config.typicality_weight.filter(|&w| w > 0.0 && !trusted)?;
     let top_half: Vec<bool> = fused.iter().map(|&q| q >= FUSION_THETA).collect();
-    let d = neighbour_distances(descriptors, &top_half, NEIGHBOURS);
-    d.iter().all(|v| v.is_finite()).then_some(d)
-}
-
-/// `fused` with typicality counted at the config's weight ([`with_typicality`]); unchanged
-/// without distances.
-fn typicality_rank(config: &FilterConfig, fused: &[f64], distances: Option<&[f64]>) -> Vec<f64> {
-    match (config.typicality_weight, distances) {
-        (Some(w), Some(d)) => with_typicality(fused, d, w),
-        _ => fused.to_vec(),
-    }
+    let d = neighbour_distances(&behaviour_descriptors(ds), &top_half, NEIGHBOURS);
+    (d.len() == fused.len() && d.iter().all(|v| v.is_finite())).then_some((weight, d))
 }
 
 /// The share check of a run's fused rank ([`super::share`]): the expert share its classifiers
@@ -1101,7 +1090,7 @@ fn set_uncertainty(
     member_scores: &[Vec<EpisodeScore>],
     returns: &[f64],
     (statistic, theta): (Statistic, f64),
-    (classifier_weight, typicality): (f64, Option<(&FilterConfig, &[f64])>),
+    (classifier_weight, typicality): (f64, Option<(f64, &[f64])>),
 ) -> f64 {
     let per_model: Vec<Vec<f64>> = member_scores
         .iter()
@@ -1109,7 +1098,7 @@ fn set_uncertainty(
             Statistic::Fused => {
                 let q = weighted_fused_quantiles(returns, &classifier_view(m), classifier_weight);
                 match typicality {
-                    Some((config, d)) => typicality_rank(config, &q, Some(d)),
+                    Some((weight, d)) => with_typicality(&q, d, weight),
                     None => q,
                 }
             }
@@ -1672,12 +1661,7 @@ fn run_on_pool(
         statistic = Statistic::Fused;
         theta = FUSION_THETA;
         let mut weight = config.classifier_weight;
-        // Behaviour descriptors only where the config counts them (one pass over the rows).
-        let descriptors = match config.typicality_weight {
-            Some(w) if w > 0.0 => behaviour_descriptors(ds),
-            _ => Vec::new(),
-        };
-        let mut typical_distance = None;
+        let mut typical: Option<(f64, Vec<f64>)> = None;
         if !review.labels.is_empty() {
             // The labels choose how much the classifier counts and where the boundary runs.
             let reviewed: Vec<(usize, bool)> =
@@ -1735,8 +1719,11 @@ fn run_on_pool(
             let labelled = weighted_fused_quantiles(&returns, &view, recipe_weight);
             // The trusted weight is the one way the recipe's changes.
             let trusted = recipe_weight != config.classifier_weight;
-            typical_distance = typicality_distances(config, trusted, &descriptors, &labelled);
-            let labelled = typicality_rank(config, &labelled, typical_distance.as_deref());
+            typical = typicality(ds, config, trusted, &labelled);
+            let labelled = match &typical {
+                Some((w, d)) => with_typicality(&labelled, d, *w),
+                None => labelled,
+            };
             let c = calibrate_on(&labelled, &reviewed, recipe_weight, prior);
             weight = c.classifier_weight;
             theta = c.theta;
@@ -1770,13 +1757,14 @@ fn run_on_pool(
             let trusted = share_estimate
                 .as_ref()
                 .is_some_and(|e| e.classifier_weight.is_some());
-            typical_distance = typicality_distances(config, trusted, &descriptors, &fused);
-            let ranked = typicality_rank(config, &fused, typical_distance.as_deref());
-            for (s, q) in scores.iter_mut().zip(ranked) {
-                s.fused = Some(q);
+            typical = typicality(ds, config, trusted, &fused);
+            if let Some((w, d)) = &typical {
+                for (s, q) in scores.iter_mut().zip(with_typicality(&fused, d, *w)) {
+                    s.fused = Some(q);
+                }
             }
         }
-        if let Some(d) = &typical_distance {
+        if let Some((_, d)) = &typical {
             for (s, &d) in scores.iter_mut().zip(d) {
                 s.typical_distance = Some(d);
             }
@@ -1786,7 +1774,7 @@ fn run_on_pool(
             &recent_models,
             &returns,
             (statistic, theta),
-            (weight, typical_distance.as_deref().map(|d| (config, d))),
+            (weight, typical.as_ref().map(|(w, d)| (*w, d.as_slice()))),
         );
         for s in &mut scores {
             s.selected = s.statistic(statistic) >= theta;
