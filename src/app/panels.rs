@@ -247,8 +247,11 @@ pub fn review_ui(ui: &mut Ui, state: &AppState, filter_running: bool, out: &mut 
                 }
                 _ => String::new(),
             };
+            let trust = c.label_trust.map_or(String::new(), |t| {
+                format!("; {}", sift::workspace::label_trust_sentence(&t))
+            });
             format!(
-                " (they set theta {:.3}{sure}, {}, on the classifier weight {})",
+                " (they set theta {:.3}{sure}, {}, on the classifier weight {}{trust})",
                 c.theta,
                 sift::workspace::labels_start(&c),
                 short_decimal(c.classifier_weight, 2)
@@ -543,7 +546,8 @@ pub fn jobs_ui(ui: &mut Ui, state: &AppState, jobs: &super::JobsView, out: &mut 
                     (true, false) if capped => {
                         "the loop below, then the fused rank of return and classifier, cut at the \
                          expert share its classifiers measure, no higher than the top half where \
-                         they separate too little to be trusted (the top half where they cannot)"
+                         they separate too little to be trusted or the loop stayed at its seed \
+                         (the top half where they cannot)"
                     }
                     (true, false) => {
                         "the loop below, then the fused rank of return and classifier, cut at the \

@@ -590,7 +590,7 @@ fn the_form_measures_the_share_by_default_and_the_run_config_carries_unticking_i
     h.get_by_label(
         "the loop below, then the fused rank of return and classifier, cut at the expert share \
          its classifiers measure, no higher than the top half where they separate too little \
-         to be trusted (the top half where they cannot)",
+         to be trusted or the loop stayed at its seed (the top half where they cannot)",
     );
     h.get_by_label("measure the expert share").click();
     h.run_steps(2);

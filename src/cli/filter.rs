@@ -159,7 +159,9 @@ pub struct FilterArgs {
     /// The analyst's review labels (`episode,is_expert`; a subset of a labels file will do):
     /// reviewed experts are positives and reviewed non-experts real negatives in every turn,
     /// each reviewed episode's selection is its label, and with the default recipe the labels
-    /// set the fused rank's threshold (from the share check's cut, moved by what they imply).
+    /// set the fused rank's threshold (from the share check's cut, moved by what they imply);
+    /// on push, where the check did not trust the classifier, two or more of either class
+    /// raise its weight to 0.9 where that rank orders them better.
     /// Default: `<stem>.review.csv` beside the dataset, when it exists.
     #[arg(long, conflicts_with = "no_review")]
     review: Option<PathBuf>,
@@ -504,5 +506,8 @@ pub(crate) fn calibration_line(c: &sift::filter::fusion::Calibration) -> String 
         sift::workspace::short_decimal(c.classifier_weight, 2),
         c.errors
     ));
+    if let Some(t) = &c.label_trust {
+        line.push_str(&format!("; {}", sift::workspace::label_trust_sentence(t)));
+    }
     line
 }

@@ -328,6 +328,15 @@ pub struct TrustedClassifier {
     /// unbounded (files written before it existed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_peak_above_fit: Option<f64>,
+    /// Whether, in a run with review labels that this check does not trust (the separation
+    /// too low, or a loop that stayed at its seed), the labels may raise the weight to
+    /// `classifier_weight`: where the rank at that weight orders the reviewed episodes (each
+    /// scored by classifiers that did not learn its label) strictly better than the recipe's
+    /// rank, with at least two of either class reviewed
+    /// ([`crate::filter::fusion::label_trust`]). Labels never lower a trusted weight. Files
+    /// written before it existed: no.
+    #[serde(default)]
+    pub labels_may_raise: bool,
 }
 
 impl TrustedClassifier {
@@ -448,9 +457,10 @@ pub struct FilterConfig {
     /// it existed: no.
     #[serde(default)]
     pub share_beyond_candidates: bool,
-    /// Where the share check is used but its fit separates less than the trusted classifier's
-    /// threshold ([`TrustedClassifier::min_separation`]; every fit where the config trusts no
-    /// classifier), cut at no more than this share
+    /// Where the share check is used but the run does not trust its classifier (its fit
+    /// separates less than the trusted classifier's threshold,
+    /// [`TrustedClassifier::min_separation`], or trust was withheld from a loop that stayed at
+    /// its seed; every fit where the config trusts no classifier), cut at no more than this share
     /// ([`crate::filter::share::ShareEstimate::cap_untrusted`]): without the trusted rank's
     /// peak to correct it, a fit that leans above the share cuts weak episodes in. Files
     /// written before it existed: `None`.
@@ -556,6 +566,7 @@ mod tests {
             with_review: true,
             unless_stalled,
             max_peak_above_fit: Some(0.1),
+            labels_may_raise: true,
         };
         assert!(trusted(true).trusts(0.85, false));
         assert!(!trusted(true).trusts(0.849, false));

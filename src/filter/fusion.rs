@@ -208,6 +208,66 @@ pub struct Calibration {
     /// absent where they started from the top half's Beta(2, 2), and in older files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prior: Option<ThresholdPrior>,
+    /// How the reviewed episodes ranked on the recipe's rank and on the trusted one, where the
+    /// config lets labels raise an untrusted run's weight ([`label_trust`]); absent otherwise
+    /// and in older files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_trust: Option<LabelTrust>,
+}
+
+/// What an analyst's labels say of trusting the classifier in a run the label-free check did
+/// not trust ([`label_trust`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LabelTrust {
+    /// The ranking AUC of the reviewed episodes (experts against the others) on the rank the
+    /// run would cut without the labels' say: the recipe's weight (behaviour counted where
+    /// the recipe counts it).
+    pub recipe_auc: f64,
+    /// The same on the rank at the trusted classifier's weight.
+    pub trusted_auc: f64,
+    /// That weight.
+    pub trusted_weight: f64,
+    /// Whether the trusted rank ordered the reviewed episodes strictly better, so the run cut
+    /// it instead.
+    pub raised: bool,
+}
+
+/// Reviewed experts and reviewed non-experts each needed before [`label_trust`] compares:
+/// with one of either, one pair decides, and a single episode near the cut moves the weight.
+pub const LABEL_TRUST_MIN_EACH: usize = 2;
+
+/// Whether the reviewed episodes (`(index, is_expert)`) rank better on `trusted` than on
+/// `recipe` (two fused ranks of the same episodes; the reviewed entries scored by classifiers
+/// that did not learn their labels, so the comparison is of episodes neither rank learnt):
+/// `None` with fewer than [`LABEL_TRUST_MIN_EACH`] of either class reviewed. Why: the share
+/// check trusts the classifier from label-free evidence, and withholds trust where the loop
+/// stayed at its seed; a loop that learnt reviewed non-experts as real negatives is no longer
+/// the seed alone, and where a weak checkpoint is as good as the expert by return the labels
+/// near the cut show the return ordering them wrongly (push-tune-damp, docs/RESULTS.md).
+/// Ties keep the recipe: labels only raise the weight, never lower a trusted one.
+pub fn label_trust(
+    recipe: &[f64],
+    trusted: &[f64],
+    trusted_weight: f64,
+    reviewed: &[(usize, bool)],
+) -> Option<LabelTrust> {
+    let pairs: Vec<(f64, f64, bool)> = reviewed
+        .iter()
+        .filter_map(|&(e, x)| Some((*recipe.get(e)?, *trusted.get(e)?, x)))
+        .collect();
+    let experts = pairs.iter().filter(|p| p.2).count();
+    if experts < LABEL_TRUST_MIN_EACH || pairs.len() - experts < LABEL_TRUST_MIN_EACH {
+        return None;
+    }
+    let labels: Vec<bool> = pairs.iter().map(|p| p.2).collect();
+    let recipe_auc = auc(&pairs.iter().map(|p| p.0).collect::<Vec<_>>(), &labels);
+    let trusted_auc = auc(&pairs.iter().map(|p| p.1).collect::<Vec<_>>(), &labels);
+    Some(LabelTrust {
+        recipe_auc,
+        trusted_auc,
+        trusted_weight,
+        raised: trusted_auc > recipe_auc,
+    })
 }
 
 impl Calibration {
@@ -326,6 +386,7 @@ pub fn calibrate(
         errors: 0,
         theta_sd: None,
         prior: None,
+        label_trust: None,
     };
     let reviewed: Vec<(usize, bool)> = reviewed
         .iter()
@@ -384,6 +445,7 @@ pub fn calibrate(
                     errors,
                     theta_sd: None,
                     prior: None,
+                    label_trust: None,
                 };
                 best_key = key;
             }
@@ -430,6 +492,7 @@ pub fn calibrate_on(
         errors,
         theta_sd: Some(sd),
         prior,
+        label_trust: None,
     }
 }
 
@@ -601,6 +664,46 @@ mod tests {
         assert_eq!(
             calibrate_posterior(&returns, &classifier, &reviewed, 0.7, None),
             calibrate_on(&made, &reviewed, 0.7, None)
+        );
+    }
+
+    #[test]
+    fn labels_raise_the_weight_only_where_the_trusted_rank_orders_them_strictly_better() {
+        // Episodes 0-5 reviewed: 0, 1, 2 expert; 3, 4, 5 not. The recipe's rank puts two
+        // reviewed non-experts (a checkpoint as good as the expert by return) above two experts.
+        let recipe = [0.9, 0.3, 0.2, 0.8, 0.7, 0.1, 0.5];
+        let trusted = [0.9, 0.8, 0.7, 0.3, 0.2, 0.1, 0.5];
+        let reviewed = [
+            (0, true),
+            (1, true),
+            (2, true),
+            (3, false),
+            (4, false),
+            (5, false),
+        ];
+        let said = label_trust(&recipe, &trusted, 0.9, &reviewed).unwrap();
+        assert!(
+            (said.recipe_auc - auc(&recipe[..6], &[true, true, true, false, false, false])).abs()
+                < 1e-12
+        );
+        assert_eq!(said.trusted_auc, 1.0);
+        assert!(said.raised && said.trusted_weight == 0.9, "{said:?}");
+        // The same ranks both ways: a tie keeps the recipe.
+        let tie = label_trust(&recipe, &recipe, 0.9, &reviewed).unwrap();
+        assert!(!tie.raised && tie.recipe_auc == tie.trusted_auc);
+        // The trusted rank worse: kept, and recorded.
+        let worse = label_trust(&trusted, &recipe, 0.9, &reviewed).unwrap();
+        assert!(!worse.raised && worse.trusted_auc < worse.recipe_auc);
+        // Fewer than two of either class, or an episode outside the ranks: no say.
+        assert_eq!(label_trust(&recipe, &trusted, 0.9, &reviewed[..4]), None);
+        assert_eq!(
+            label_trust(
+                &recipe,
+                &trusted,
+                0.9,
+                &[(0, true), (1, true), (3, false), (9, false)]
+            ),
+            None
         );
     }
 

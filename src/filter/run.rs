@@ -12,8 +12,8 @@ use super::config::{
     FilterConfig, NegativeKind, NegativeMix, SeedRule, Statistic, Threshold, TrustedClassifier,
 };
 use super::fusion::{
-    Calibration, Fit, ThresholdPrior, ViewSeparation, auc, calibrate_on, rank_scores, standardise,
-    weighted_fused_quantiles, with_typicality,
+    Calibration, Fit, ThresholdPrior, ViewSeparation, auc, calibrate_on, label_trust, rank_scores,
+    standardise, weighted_fused_quantiles, with_typicality,
 };
 use super::share::{
     CANDIDATE_SHARES, ShareEstimate, SharePoint, TrustedShare, fit_share, peak_share,
@@ -273,7 +273,7 @@ pub struct Diagnostics {
     /// return does not share (on the lift sets, a classifier that drifted from the experts).
     pub agreement: f64,
     /// Whether the classifier loop stayed at its seed (selected fewer than twice its seed
-    /// episodes).
+    /// episodes; reviewed experts the seed rule did not pick count as selected, not as seed).
     pub stalled: bool,
     /// Whether the classifier's ranking drifted from the return's (`agreement` below 0.25);
     /// the default then fuses the return with the first turn's classifier.
@@ -1412,6 +1412,13 @@ fn run_on_pool(
             },
         });
     }
+    // Reviewed experts the seed rule did not pick: the labels put them in, so the stall test
+    // below does not count them as seed.
+    let added_experts = review
+        .labelled(true)
+        .into_iter()
+        .filter(|e| !positives.contains(e))
+        .count();
     positives = with_review(positives, review);
     let mut theta = match config.threshold {
         Threshold::Fixed { theta } => theta,
@@ -1634,8 +1641,15 @@ fn run_on_pool(
         positives = with_review(positives, review);
     }
     // The loop stayed at its seed when its classifier found nothing like the seed beyond it
-    // (the diagnostics say so).
-    let n_seed = turns.first().map_or(0, |t: &TurnSummary| t.n_positive);
+    // (the diagnostics say so): then it learnt what the return picked and nothing else. The
+    // seed is the seed rule's; reviewed experts it did not pick are positives the return did
+    // not choose, so they count as selected, not as seed. Counted as seed, a loop that grew as
+    // far as the one without labels looked stalled and lost the trust its classifier earned
+    // (push-hold-15 seed 0: 4 to 11 unlabelled; 6 to 11 and 8 to 14 with five and ten labels).
+    let n_seed = turns
+        .first()
+        .map_or(0, |t: &TurnSummary| t.n_positive)
+        .saturating_sub(added_experts);
     let n_selected = scores.iter().filter(|s| s.selected).count();
     let mut statistic = config.statistic;
     let stalled = n_selected < STALL_FACTOR * n_seed;
@@ -1720,11 +1734,32 @@ fn run_on_pool(
             // The trusted weight is the one way the recipe's changes.
             let trusted = recipe_weight != config.classifier_weight;
             typical = typicality(ds, config, trusted, &labelled);
-            let labelled = match &typical {
+            let mut labelled = match &typical {
                 Some((w, d)) => with_typicality(&labelled, d, *w),
                 None => labelled,
             };
-            let c = calibrate_on(&labelled, &reviewed, recipe_weight, prior);
+            let mut cut_weight = recipe_weight;
+            // Where the check did not trust the classifier, the labels may: they are evidence
+            // the check did not have.
+            let by_labels = config
+                .trusted_classifier
+                .filter(|t| t.labels_may_raise && !trusted)
+                .and_then(|t| {
+                    let at_trusted = weighted_fused_quantiles(&returns, &view, t.classifier_weight);
+                    let said = label_trust(&labelled, &at_trusted, t.classifier_weight, &reviewed)?;
+                    Some((said, at_trusted))
+                });
+            let said = by_labels.as_ref().map(|(said, _)| *said);
+            if let Some((said, at_trusted)) = by_labels
+                && said.raised
+            {
+                labelled = at_trusted;
+                cut_weight = said.trusted_weight;
+                // A trusted rank counts no behaviour, as without labels.
+                typical = None;
+            }
+            let mut c = calibrate_on(&labelled, &reviewed, cut_weight, prior);
+            c.label_trust = said;
             weight = c.classifier_weight;
             theta = c.theta;
             for (s, q) in scores.iter_mut().zip(labelled) {
@@ -2551,12 +2586,7 @@ mod tests {
     #[test]
     fn a_loop_that_stayed_at_its_seed_keeps_the_recipes_weight() {
         let (ds, _) = by_construction();
-        // A seed of 60 % of the 40 episodes: the loop cannot select twice that, so it stalls.
-        let config = FilterConfig {
-            seed_rule: SeedRule::TopFraction { fraction: 0.6 },
-            estimate_share: true,
-            ..fusion_config()
-        };
+        let config = stalling_config();
         let trusting = |min_separation: f64, unless_stalled: bool| FilterConfig {
             trusted_classifier: trusted(min_separation, (true, true), (true, unless_stalled)),
             ..config.clone()
@@ -2589,6 +2619,96 @@ mod tests {
             Some(config.classifier_weight)
         );
         assert!(reviewed.episodes[0].selected && !reviewed.episodes[39].selected);
+    }
+
+    #[test]
+    fn the_stall_test_counts_the_loops_own_seed_not_the_reviewed_experts() {
+        let (ds, expert) = by_construction();
+        let config = fusion_config();
+        let (alone, _) = checked_run(&ds, &config, &[]);
+        assert!(!alone.diagnostics.unwrap().stalled, "{:?}", alone.turns);
+        // Eight reviewed experts below the seed (the top 10 % by return: experts 30, 33, 36
+        // and 39): the first turn trains on 12, and a loop that selects the 14 experts and
+        // nothing else is under twice that, but its classifier learnt more than the seed of 4.
+        let labels: Vec<(usize, bool)> =
+            (0..24).filter(|&e| expert[e]).map(|e| (e, true)).collect();
+        assert_eq!(labels.len(), 8);
+        let (reviewed, _) = checked_run(&ds, &config, &labels);
+        let (first, last) = (&reviewed.turns[0], reviewed.turns.last().unwrap());
+        assert_eq!(first.n_positive, 12, "{:?}", reviewed.turns);
+        assert!(
+            last.n_selected < STALL_FACTOR * first.n_positive,
+            "counted as seed, the reviewed experts would stall the loop: {:?}",
+            reviewed.turns
+        );
+        assert!(
+            !reviewed.diagnostics.unwrap().stalled,
+            "{:?}",
+            reviewed.turns
+        );
+        // Reviewed experts the seed rule picked stay seed: the seed of 4 reviewed is the
+        // unlabelled run's seed.
+        let in_seed = [(30, true), (33, true), (36, true), (39, true)];
+        let (seeded, _) = checked_run(&ds, &config, &in_seed);
+        assert_eq!(seeded.turns[0].n_positive, 4);
+        assert!(!seeded.diagnostics.unwrap().stalled);
+    }
+
+    #[test]
+    fn labels_may_raise_an_untrusted_runs_weight_and_say_so() {
+        let (ds, expert) = by_construction();
+        // A stalled loop (as above) whose trust the check withholds.
+        let base = stalling_config();
+        let config = |labels_may_raise| FilterConfig {
+            trusted_classifier: trusted(0.5, (true, true), (true, true)).map(|t| {
+                TrustedClassifier {
+                    labels_may_raise,
+                    ..t
+                }
+            }),
+            ..base.clone()
+        };
+        let expert = &expert;
+        let of = |x: bool| (0..40).filter(move |&e| expert[e] == x).take(2);
+        let labels: Vec<(usize, bool)> = of(true)
+            .map(|e| (e, true))
+            .chain(of(false).map(|e| (e, false)))
+            .collect();
+        let (raised, _) = checked_run(&ds, &config(true), &labels);
+        let c = raised.review.as_ref().unwrap().calibration.unwrap();
+        let said = c
+            .label_trust
+            .expect("two of either class reviewed: the labels have a say");
+        assert_eq!(said.trusted_weight, 1.0);
+        // The weight the rank was cut at is the one the labels chose, and typicality is not
+        // counted on a trusted rank.
+        let weight = if said.raised {
+            1.0
+        } else {
+            base.classifier_weight
+        };
+        assert_eq!(raised.fused_classifier_weight(), Some(weight), "{said:?}");
+        assert_eq!(c.classifier_weight, weight);
+        for &(e, x) in &labels {
+            assert_eq!(raised.episodes[e].selected, x, "reviewed episode {e}");
+        }
+        // Without the setting, or with one label of a class, the labels have no say.
+        let (kept, _) = checked_run(&ds, &config(false), &labels);
+        let kept_c = kept.review.as_ref().unwrap().calibration.unwrap();
+        assert_eq!(kept_c.label_trust, None);
+        assert_eq!(kept.fused_classifier_weight(), Some(base.classifier_weight));
+        let (few, _) = checked_run(&ds, &config(true), &labels[1..]);
+        assert_eq!(few.review.unwrap().calibration.unwrap().label_trust, None);
+    }
+
+    /// The fusion config with the share check and a seed of 60 % of the 40 episodes: the loop
+    /// cannot select twice that, so it stalls.
+    fn stalling_config() -> FilterConfig {
+        FilterConfig {
+            seed_rule: SeedRule::TopFraction { fraction: 0.6 },
+            estimate_share: true,
+            ..fusion_config()
+        }
     }
 
     /// A run with these review labels, and how many share-check candidates it measured.
@@ -2627,6 +2747,7 @@ mod tests {
             with_review,
             unless_stalled,
             max_peak_above_fit: None,
+            labels_may_raise: false,
         })
     }
 

@@ -178,22 +178,24 @@ impl ShareEstimate {
         self.untrusted_cap.map_or(bounded, |c| bounded.min(c))
     }
 
-    /// Caps the cut at `cap` where the check is used, its fit separates less than
-    /// `trusted_from` (the trusted classifier's threshold, so that no trusted rank's peak
-    /// re-measured the share) and the cut lay above the cap ([`ShareEstimate::untrusted_cap`]).
+    /// Caps the cut at `cap` where the check is used, the run does not trust its classifier
+    /// (the fit separates less than `trusted_from`, the trusted classifier's threshold, or it
+    /// separated that well but trust was withheld from a loop that stayed at its seed,
+    /// [`ShareEstimate::trust_withheld`]: either way no trusted rank's peak re-measured the
+    /// share) and the cut lay above the cap ([`ShareEstimate::untrusted_cap`]).
     /// Why: the fit leans above the share where a weak policy nearly as good as the expert
     /// ranks just below it (this module's docs), and only the trusted rank's peak corrects
     /// that; an untrusted fit above half cut push sets two fifths expert or less below both
     /// return baselines (push-hold-9 rolled out again, seed 1: 0.60 at separation 0.78;
-    /// push-hold-7, 0.49-0.63 where 0.175 is expert; docs/RESULTS.md).
+    /// push-hold-7, 0.49-0.63 where 0.175 is expert; push-tune-damp seed 0, stalled and
+    /// withheld: 0.72 at separation 0.91 where 0.40 is expert; docs/RESULTS.md).
     pub fn cap_untrusted(&mut self, cap: f64, trusted_from: f64) {
         // The cut compared is the one without this cap (a cap from an earlier call is cleared).
         self.untrusted_cap = None;
-        self.untrusted_cap = (self.used
-            && self.trusted.is_none()
-            && self.separation < trusted_from
-            && cap < self.cut_share())
-        .then_some(cap);
+        let untrusted = self.separation < trusted_from || self.trust_withheld;
+        self.untrusted_cap =
+            (self.used && self.trusted.is_none() && untrusted && cap < self.cut_share())
+                .then_some(cap);
     }
 
     /// Bounds the cut by `share`, the return mixture's expert share, where the check is used
@@ -563,6 +565,31 @@ mod tests {
         };
         trusted.cap_untrusted(0.5, 0.85);
         assert_eq!((trusted.untrusted_cap, trusted.cut_share()), (None, 0.6));
+    }
+
+    #[test]
+    fn a_cut_whose_trust_was_withheld_is_capped_as_untrusted() {
+        // A fit of 0.72 at separation 0.91 (push-tune-damp, seed 0): above the trusted
+        // classifier's 0.85, but the loop stayed at its seed and kept the recipe's weight, so
+        // no trusted rank's peak corrected the fit's lean.
+        let mut estimate = fit_share(&curve(0.72, 0.91, &[]));
+        assert!(estimate.used && estimate.separation >= 0.85, "{estimate:?}");
+        estimate.cap_untrusted(0.5, 0.85);
+        assert_eq!(
+            estimate.untrusted_cap, None,
+            "trusted from 0.85: not capped"
+        );
+        estimate.trust_withheld = true;
+        estimate.cap_untrusted(0.5, 0.85);
+        assert_eq!(
+            (estimate.untrusted_cap, estimate.cut_share()),
+            (Some(0.5), 0.5)
+        );
+        // Below the cap it stays where it is, withheld or not.
+        let mut low = fit_share(&curve(0.24, 0.87, &[]));
+        low.trust_withheld = true;
+        low.cap_untrusted(0.5, 0.85);
+        assert_eq!((low.untrusted_cap, low.cut_share()), (None, low.share));
     }
 
     proptest! {

@@ -671,10 +671,15 @@ pub fn share_sentence(share: &crate::filter::share::ShareEstimate) -> String {
         ));
     }
     if let Some(cap) = capped {
+        // Untrusted for one of two reasons; the withheld trust was said above.
+        let why = if share.trust_withheld {
+            "not trusted, so the fit stands uncorrected, and it leans high"
+        } else {
+            "separated too little to trust the classifier, whose fit leans high"
+        };
         sentence.push_str(&format!(
-            "; separated too little to trust the classifier, whose fit leans high where a weak \
-             policy ranks just below the expert: the cut goes no higher than the top {} \
-             (labels from a review start there and move it)",
+            "; {why} where a weak policy ranks just below the expert: the cut goes no higher \
+             than the top {} (labels from a review start there and move it)",
             short_decimal(cap, 2)
         ));
     }
@@ -692,6 +697,23 @@ pub fn labels_start(c: &crate::filter::fusion::Calibration) -> String {
         ),
         None => "from the top half".to_string(),
     }
+}
+
+/// What the labels said of trusting the classifier ([`crate::filter::fusion::label_trust`]),
+/// for both front ends.
+pub fn label_trust_sentence(t: &crate::filter::fusion::LabelTrust) -> String {
+    format!(
+        "the reviewed episodes rank at AUC {} on the recipe's rank and {} at classifier weight \
+         {}: {}",
+        short_decimal(t.recipe_auc, 2),
+        short_decimal(t.trusted_auc, 2),
+        short_decimal(t.trusted_weight, 2),
+        if t.raised {
+            "the labels trust the classifier"
+        } else {
+            "the recipe's rank stays"
+        }
+    )
 }
 
 #[cfg(test)]
@@ -768,6 +790,16 @@ mod short_decimal_tests {
             withheld.ends_with("stayed at its seed: the classifier keeps the recipe's weight"),
             "{withheld}"
         );
+        // Withheld and capped: the cap says why without calling the separation too little.
+        share.untrusted_cap = Some(0.5);
+        let withheld_capped = super::share_sentence(&share);
+        assert!(
+            withheld_capped.contains("keeps the recipe's weight; not trusted, so the fit")
+                && withheld_capped.contains("the cut goes no higher than the top 0.5")
+                && !withheld_capped.contains("too little"),
+            "{withheld_capped}"
+        );
+        share.untrusted_cap = None;
         share.trust_withheld = false;
         share.classifier_weight = Some(0.75);
         let trusted = super::share_sentence(&share);
@@ -857,8 +889,20 @@ mod short_decimal_tests {
             errors: 0,
             theta_sd: Some(0.05),
             prior: None,
+            label_trust: None,
         };
         assert_eq!(super::labels_start(&c), "from the top half");
+        let said = crate::filter::fusion::LabelTrust {
+            recipe_auc: 0.5,
+            trusted_auc: 0.875,
+            trusted_weight: 0.9,
+            raised: true,
+        };
+        assert_eq!(
+            super::label_trust_sentence(&said),
+            "the reviewed episodes rank at AUC 0.5 on the recipe's rank and 0.88 at classifier \
+             weight 0.9: the labels trust the classifier"
+        );
         c.prior = Some(ThresholdPrior {
             theta: 0.65,
             sd: 0.1,

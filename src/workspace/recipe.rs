@@ -89,6 +89,11 @@ pub const LABELS_PRIOR_SD: f64 = 0.1;
 /// candidates' curve within 0.10 from 0.2 to 0.8 and its peak at 0.8, 0.600 accuracy; bounded,
 /// the refined point 0.55 was learnt best of all, 0.850). The runs that chose the recheck and
 /// the refinement, and push-tune-flat's, keep their results (docs/RESULTS.md).
+/// Review labels may raise an untrusted run to the trusted weight (`labels_may_raise`): on
+/// push-tune-damp, where a weak checkpoint outscores the expert by return and every loop
+/// stayed at its seed, ten queue labels were worse than five on the recipe's rank (0.800 to
+/// 0.775) and the rank at 0.9 ordered the unreviewed episodes at AUC 0.97-0.99 against
+/// 0.92-0.95 (docs/RESULTS.md).
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
@@ -97,6 +102,7 @@ pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     with_review: true,
     unless_stalled: true,
     max_peak_above_fit: Some(0.1),
+    labels_may_raise: true,
 };
 
 /// A named set of filter settings.
