@@ -92,8 +92,9 @@ pub const LABELS_PRIOR_SD: f64 = 0.1;
 /// Review labels may raise an untrusted run to the trusted weight (`labels_may_raise`): on
 /// push-tune-damp, where a weak checkpoint outscores the expert by return and every loop
 /// stayed at its seed, ten queue labels were worse than five on the recipe's rank (0.800 to
-/// 0.775) and the rank at 0.9 ordered the unreviewed episodes at AUC 0.97-0.99 against
-/// 0.92-0.95 (docs/RESULTS.md).
+/// 0.775), and the rank at 0.9 ordered the unreviewed episodes better on three of four
+/// labelled rounds (AUC 0.87-0.99 against 0.86-0.96; worse on one, 0.76 against 0.81). Held
+/// out on push-hold-15, ten labels went from 0.917 to 0.967 (docs/RESULTS.md).
 pub const PUSH_TRUSTED_CLASSIFIER: TrustedClassifier = TrustedClassifier {
     min_separation: 0.85,
     classifier_weight: 0.9,
